@@ -1,0 +1,16 @@
+"""Test tiers: default (fast), `-m slow`, `-m gpu`. A gpu test is skipped only when CUDA is absent."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    import torch
+
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="CUDA is not available on this machine")
+    for item in items:
+        if "gpu" in item.keywords:
+            item.add_marker(skip)
