@@ -1,4 +1,4 @@
-"""Test tiers: default (fast), `-m slow`, `-m gpu`. A gpu test is skipped only when CUDA is absent."""
+"""Test tiers: default (fast), `-m slow`, `-m gpu`; gpu tests are skipped only without CUDA."""
 
 from __future__ import annotations
 

@@ -94,7 +94,7 @@ class Variable:
 
 
 # (state, objects) -> bool tensor [num_envs]. `state` is whatever the environment hands over
-# (a LeagueTaskEnv, or a dict of feature tensors in tests); objects are in the predicate's arg order.
+# (a LeagueTaskEnv, or a dict of feature tensors in tests); objects come in argument order.
 Classifier = Callable[[Any, Sequence[Object]], torch.Tensor]
 
 
@@ -224,8 +224,8 @@ class LiftedOperator:
                 for v in atom.variables:
                     if v not in params:
                         raise SymbolicError(
-                            f"operator {self.name}: variable {v} in {label} atom {atom} is not a "
-                            f"parameter (PAR = [{', '.join(f'{p} - {p.type}' for p in self.parameters)}])"
+                            f"operator {self.name}: variable {v} in {label} atom {atom} is not "
+                            f"a parameter (PAR = [{', '.join(map(str, self.parameters))}])"
                         )
 
     @property
@@ -241,7 +241,7 @@ class LiftedOperator:
 
 @dataclass(frozen=True)
 class GroundOperator:
-    """A lifted operator with its parameters bound to objects: <PRE, EFF+, EFF-> over ground atoms."""
+    """A lifted operator with its parameters bound to objects: <PRE, EFF+, EFF->."""
 
     operator: LiftedOperator
     objects: tuple[Object, ...]
