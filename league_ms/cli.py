@@ -1,0 +1,116 @@
+"""`league-ms` command line: a thin dispatcher; each subcommand is a typed config + a function.
+
+Subcommands are imported lazily, so `league-ms plan` does not pay for importing the simulator.
+tyro parses the arguments of the chosen subcommand only (tyro at the edge, nowhere else).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Annotated
+
+import tyro
+
+# name -> (module, config class, entry function, one-line help)
+COMMANDS: dict[str, tuple[str, str, str, str]] = {
+    "plan": ("league_ms.cli", "PlanConfig", "plan_main", "plan a PDDL problem and print the plan"),
+}
+BENCH: dict[str, tuple[str, str, str, str]] = {
+    "plan": ("league_ms.bench.plan", "BenchPlanConfig", "main", "grounding + search on scaled tasks"),
+    "sim": ("league_ms.bench.sim", "BenchSimConfig", "main", "env steps/s vs ManiSkill peers"),
+    "motion": ("league_ms.bench.motion", "BenchMotionConfig", "main", "OMPL approach motions"),
+    "learn": ("league_ms.bench.learn", "BenchLearnConfig", "main", "learner throughput"),
+    "perception": (
+        "league_ms.bench.perception",
+        "BenchPerceptionConfig",
+        "main",
+        "AprilTag detection time and pose error",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Plan a PDDL problem with the league_ms planner."""
+
+    domain: Annotated[str, tyro.conf.Positional]
+    """path of the PDDL domain file"""
+    problem: Annotated[str, tyro.conf.Positional]
+    """path of the PDDL problem file"""
+    search: str = "astar"
+    """search algorithm: astar, gbfs or bfs"""
+    heuristic: str = "hmax"
+    """heuristic: hmax (admissible), hadd or hff"""
+    node_limit: int | None = None
+    """stop with PlanningTimeout after this many expanded nodes"""
+    time_limit: float | None = None
+    """stop with PlanningTimeout after this many seconds"""
+
+
+def plan_main(cfg: PlanConfig) -> int:
+    from league_ms.symbolic.pddl import PDDLError, read_domain, read_problem
+    from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
+
+    try:
+        domain = read_domain(cfg.domain)
+        problem = read_problem(cfg.problem, domain)
+        result = plan_task(
+            problem.task,
+            list(domain.operators.values()),
+            search=cfg.search,
+            heuristic=cfg.heuristic,
+            node_limit=cfg.node_limit,
+            time_limit=cfg.time_limit,
+        )
+    except (OSError, PDDLError, ValueError) as e:
+        print(f"league-ms plan: error: {e}", file=sys.stderr)
+        return 2
+    except (PlanningFailure, PlanningTimeout) as e:
+        print(f"league-ms plan: no plan: {e}", file=sys.stderr)
+        return 1
+    print(f"plan ({len(result.plan)} steps) for {problem.name} [{cfg.search} + {cfg.heuristic}]:")
+    for i, op in enumerate(result.plan, 1):
+        print(f"  {i:2d}. {op}")
+    print(
+        f"length {len(result.plan)}, expanded {result.expanded}, generated {result.generated}, "
+        f"ground operators {result.num_ground_operators}, grounding "
+        f"{result.grounding_time_s * 1e3:.2f} ms, search {result.search_time_s * 1e3:.2f} ms"
+    )
+    return 0
+
+
+def _usage(table: dict[str, tuple[str, str, str, str]], prog: str) -> str:
+    width = max(len(n) for n in table)
+    lines = [f"usage: {prog} COMMAND [ARGS...]  (COMMAND --help for its options)", "", "commands:"]
+    lines += [f"  {name:<{width}}  {row[3]}" for name, row in table.items()]
+    if table is COMMANDS:
+        lines.append(f"  {'bench':<{width}}  benchmarks: {', '.join(BENCH)}")
+    return "\n".join(lines)
+
+
+def _dispatch(table: dict[str, tuple[str, str, str, str]], argv: Sequence[str], prog: str) -> int:
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage(table, prog))
+        return 0
+    name, rest = argv[0], list(argv[1:])
+    if table is COMMANDS and name == "bench":
+        return _dispatch(BENCH, rest, f"{prog} bench")
+    if name not in table:
+        print(f"{prog}: unknown command {name!r}\n\n{_usage(table, prog)}", file=sys.stderr)
+        return 2
+    module_name, config_name, entry_name, _ = table[name]
+    module = importlib.import_module(module_name)
+    cfg = tyro.cli(getattr(module, config_name), args=rest, prog=f"{prog} {name}")
+    result = getattr(module, entry_name)(cfg)
+    return result if isinstance(result, int) else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return _dispatch(COMMANDS, sys.argv[1:] if argv is None else argv, "league-ms")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
