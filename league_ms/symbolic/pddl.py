@@ -1,0 +1,742 @@
+"""Read and write PDDL (`:strips` + `:typing`) domains and problems as league_ms symbolic structs.
+
+A task's predicates and operators are defined once, in a PDDL file (DESIGN rule 3); this module
+turns that file into `Predicate` / `LiftedOperator` / `GroundAtom` values and back. Every syntax
+or semantic error raises `PDDLError` naming the file, line and column of the offending token, so a
+typo in a domain file is found at load time and not as a puzzling planner failure.
+
+Supported: `:requirements` (`:strips`, `:typing`), `:types` with `- parent` (the root `object`
+is implicit), `:constants`, `:predicates`, `:action` with `:parameters`, `:precondition` (an
+`and` of atoms, one atom, or `()`) and `:effect` (atoms and `(not atom)`); problems with
+`:objects`, `:init` and `:goal`. Keywords and names are case-insensitive (names keep the
+spelling of their declaration). Action semantics map to the paper's operator tuple:
+PAR = `:parameters`, PRE = precondition atoms, EFF+ = positive effects, EFF- = negated effects.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from league_ms.symbolic.structs import (
+    GroundAtom,
+    LiftedAtom,
+    LiftedOperator,
+    Object,
+    Predicate,
+    Task,
+    Type,
+    Variable,
+)
+
+ROOT_TYPE = "object"
+"""The implicit root of every PDDL type hierarchy."""
+
+SUPPORTED_REQUIREMENTS = (":strips", ":typing")
+
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+
+
+class PDDLError(ValueError):
+    """A PDDL text is malformed or inconsistent; says where (file:line:column) and what."""
+
+    def __init__(self, file: str, line: int, column: int, message: str) -> None:
+        self.file = file
+        self.line = line
+        self.column = column
+        self.message = message
+        super().__init__(f"{file}:{line}:{column}: {message}")
+
+
+# --------------------------------------------------------------------------------------------
+# Public structs
+
+
+@dataclass(frozen=True)
+class Domain:
+    """A PDDL domain: types (declaration order, `object` first), predicates and operators."""
+
+    name: str
+    types: dict[str, Type]
+    predicates: dict[str, Predicate]
+    operators: dict[str, LiftedOperator]
+    constants: dict[str, Object] = field(default_factory=dict)
+    """Domain-level objects, visible in every problem of the domain."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A PDDL problem over a domain: objects, initial atoms and (positive, conjunctive) goal."""
+
+    name: str
+    domain_name: str
+    objects: dict[str, Object]
+    init: frozenset[GroundAtom]
+    goal: frozenset[GroundAtom]
+    constants: dict[str, Object] = field(default_factory=dict)
+    """The domain's constants (not written back by `write_problem`; they live in the domain)."""
+
+    @property
+    def task(self) -> Task:
+        """The planning task: problem objects plus domain constants, init and goal."""
+        objects = frozenset(self.objects.values()) | frozenset(self.constants.values())
+        return Task(objects, self.init, self.goal)
+
+
+# --------------------------------------------------------------------------------------------
+# Tokenizer and s-expressions
+
+
+@dataclass(frozen=True)
+class _Token:
+    text: str
+    line: int
+    column: int
+
+    @property
+    def lower(self) -> str:
+        return self.text.lower()
+
+
+@dataclass(frozen=True)
+class _List:
+    """A parenthesised s-expression; `open` is the '(' token (its position names the list)."""
+
+    open: _Token
+    items: tuple[_Node, ...]
+
+    @property
+    def line(self) -> int:
+        return self.open.line
+
+    @property
+    def column(self) -> int:
+        return self.open.column
+
+
+_Node = _Token | _List
+
+
+class _Reader:
+    """Tokenizes and parses one PDDL text into s-expressions; raises PDDLError with positions."""
+
+    def __init__(self, text: str, file: str) -> None:
+        self.text = text
+        self.file = file
+
+    def error(self, where: _Token | _List | tuple[int, int], message: str) -> PDDLError:
+        if isinstance(where, tuple):
+            return PDDLError(self.file, where[0], where[1], message)
+        return PDDLError(self.file, where.line, where.column, message)
+
+    def tokens(self) -> list[_Token]:
+        out: list[_Token] = []
+        text, n = self.text, len(self.text)
+        i, line, col = 0, 1, 1
+        while i < n:
+            c = text[i]
+            if c == "\n":
+                i, line, col = i + 1, line + 1, 1
+            elif c.isspace():
+                i, col = i + 1, col + 1
+            elif c == ";":
+                while i < n and text[i] != "\n":
+                    i += 1
+            elif c in "()":
+                out.append(_Token(c, line, col))
+                i, col = i + 1, col + 1
+            else:
+                start = i
+                while i < n and not text[i].isspace() and text[i] not in "();":
+                    i += 1
+                out.append(_Token(text[start:i], line, col))
+                col += i - start
+        return out
+
+    def forms(self) -> list[_Node]:
+        """Top-level s-expressions; unbalanced parentheses are reported at the culprit token."""
+        stack: list[tuple[_Token, list[_Node]]] = []
+        top: list[_Node] = []
+        for tok in self.tokens():
+            if tok.text == "(":
+                stack.append((tok, []))
+            elif tok.text == ")":
+                if not stack:
+                    raise self.error(tok, "unbalanced ')': no matching '('")
+                open_tok, items = stack.pop()
+                node = _List(open_tok, tuple(items))
+                (stack[-1][1] if stack else top).append(node)
+            else:
+                (stack[-1][1] if stack else top).append(tok)
+        if stack:
+            raise self.error(stack[-1][0], "unbalanced '(': missing ')' before end of file")
+        return top
+
+    def define(self, kind: str) -> tuple[_List, _Token, list[_List]]:
+        """The single `(define (KIND name) sections...)` form: (form, name token, sections)."""
+        forms = self.forms()
+        if not forms:
+            raise self.error((1, 1), f"empty input: expected (define ({kind} NAME) ...)")
+        if len(forms) > 1:
+            raise self.error(forms[1], "unexpected text after the (define ...) form")
+        form = forms[0]
+        if not isinstance(form, _List):
+            raise self.error(form, f"expected (define ({kind} NAME) ...), got {form.text!r}")
+        if not form.items or not _is_word(form.items[0], "define"):
+            raise self.error(form, f"expected (define ({kind} NAME) ...)")
+        if len(form.items) < 2:
+            raise self.error(form, f"(define ...) lacks its ({kind} NAME) header")
+        header = form.items[1]
+        if (
+            not isinstance(header, _List)
+            or len(header.items) != 2
+            or not _is_word(header.items[0], kind)
+            or not isinstance(header.items[1], _Token)
+        ):
+            raise self.error(header, f"expected ({kind} NAME) after define")
+        name = self.name(header.items[1], kind)
+        sections: list[_List] = []
+        for node in form.items[2:]:
+            if (
+                not isinstance(node, _List)
+                or not node.items
+                or not isinstance(node.items[0], _Token)
+            ):
+                raise self.error(node, "expected a section such as (:predicates ...)")
+            sections.append(node)
+        return form, name, sections
+
+    def name(self, node: _Node, what: str) -> _Token:
+        """A plain identifier token (not a list, not a variable, not a keyword)."""
+        if not isinstance(node, _Token):
+            raise self.error(node, f"expected a {what} name, got a list")
+        if not _NAME.match(node.text):
+            raise self.error(node, f"invalid {what} name {node.text!r}")
+        return node
+
+    def variable(self, node: _Node, what: str) -> _Token:
+        if not isinstance(node, _Token):
+            raise self.error(node, f"expected a {what} variable, got a list")
+        if not node.text.startswith("?") or not _NAME.match(node.text[1:]):
+            raise self.error(node, f"invalid {what} variable {node.text!r} (expected ?name)")
+        return node
+
+    def typed_list(
+        self, items: Sequence[_Node], what: str, *, variables: bool
+    ) -> list[tuple[_Token, _Token | None]]:
+        """`a b - t c` -> [(a, t), (b, t), (c, None)]; None means the root type."""
+        out: list[tuple[_Token, _Token | None]] = []
+        pending: list[_Token] = []
+        i = 0
+        while i < len(items):
+            node = items[i]
+            if isinstance(node, _Token) and node.text == "-":
+                if not pending:
+                    raise self.error(node, f"'-' without a {what} before it")
+                if i + 1 >= len(items):
+                    raise self.error(node, f"'-' without a type after it in the {what} list")
+                type_node = items[i + 1]
+                if isinstance(type_node, _List):
+                    head = type_node.items[0] if type_node.items else None
+                    if isinstance(head, _Token) and head.lower == "either":
+                        raise self.error(type_node, "(either ...) types are not supported")
+                    raise self.error(type_node, "expected a type name after '-'")
+                type_tok = self.name(type_node, "type")
+                out.extend((p, type_tok) for p in pending)
+                pending = []
+                i += 2
+                continue
+            tok = self.variable(node, what) if variables else self.name(node, what)
+            pending.append(tok)
+            i += 1
+        out.extend((p, None) for p in pending)
+        return out
+
+
+def _is_word(node: _Node, word: str) -> bool:
+    return isinstance(node, _Token) and node.lower == word
+
+
+def _keyword_sections(
+    reader: _Reader, sections: Iterable[_List], allowed: Sequence[str], repeatable: Sequence[str]
+) -> dict[str, list[_List]]:
+    by_key: dict[str, list[_List]] = {}
+    for sec in sections:
+        head = sec.items[0]
+        assert isinstance(head, _Token)
+        key = head.lower
+        if key not in allowed:
+            raise reader.error(
+                head, f"unsupported section {head.text!r} (supported: {', '.join(allowed)})"
+            )
+        if key in by_key and key not in repeatable:
+            raise reader.error(head, f"duplicate section {head.text!r}")
+        by_key.setdefault(key, []).append(sec)
+    return by_key
+
+
+# --------------------------------------------------------------------------------------------
+# Domains
+
+
+class _DomainParser:
+    def __init__(self, reader: _Reader) -> None:
+        self.r = reader
+        self.types: dict[str, Type] = {}  # lower-case name -> Type
+        self.predicates: dict[str, Predicate] = {}  # lower-case name -> Predicate
+        self.constants: dict[str, Object] = {}  # lower-case name -> Object
+
+    def parse(self) -> Domain:
+        _, name_tok, sections = self.r.define("domain")
+        by_key = _keyword_sections(
+            self.r,
+            sections,
+            (":requirements", ":types", ":constants", ":predicates", ":action"),
+            (":action",),
+        )
+        for sec in by_key.get(":requirements", []):
+            self.requirements(sec)
+        self.types = {ROOT_TYPE: Type(ROOT_TYPE)}
+        for sec in by_key.get(":types", []):
+            self.type_section(sec)
+        for sec in by_key.get(":constants", []):
+            for tok, type_tok in self.r.typed_list(sec.items[1:], "constant", variables=False):
+                if tok.lower in self.constants:
+                    raise self.r.error(tok, f"constant {tok.text!r} is declared twice")
+                self.constants[tok.lower] = Object(tok.text, self.type_of(type_tok))
+        for sec in by_key.get(":predicates", []):
+            self.predicate_section(sec)
+        operators: dict[str, LiftedOperator] = {}
+        for sec in by_key.get(":action", []):
+            op, tok = self.action(sec)
+            if op.name.lower() in {k.lower() for k in operators}:
+                raise self.r.error(tok, f"action {tok.text!r} is defined twice")
+            operators[op.name] = op
+        return Domain(
+            name=name_tok.text,
+            types={t.name: t for t in self.types.values()},
+            predicates={p.name: p for p in self.predicates.values()},
+            operators=operators,
+            constants={o.name: o for o in self.constants.values()},
+        )
+
+    def requirements(self, sec: _List) -> None:
+        for node in sec.items[1:]:
+            if not isinstance(node, _Token):
+                raise self.r.error(node, "expected a requirement such as :strips")
+            if node.lower not in SUPPORTED_REQUIREMENTS:
+                raise self.r.error(
+                    node,
+                    f"unsupported requirement {node.text!r} "
+                    f"(supported: {', '.join(SUPPORTED_REQUIREMENTS)})",
+                )
+
+    def type_section(self, sec: _List) -> None:
+        """Types may name a parent declared later in the list; resolve after reading it all."""
+        entries = self.r.typed_list(sec.items[1:], "type", variables=False)
+        parent_of: dict[str, _Token | None] = {}
+        spelling: dict[str, _Token] = {}
+        for tok, parent in entries:
+            key = tok.lower
+            if key == ROOT_TYPE:
+                if parent is not None:
+                    raise self.r.error(parent, f"the root type {ROOT_TYPE!r} cannot have a parent")
+                continue
+            if key in parent_of or key in self.types:
+                raise self.r.error(tok, f"type {tok.text!r} is declared twice")
+            parent_of[key] = parent
+            spelling[key] = tok
+
+        def build(key: str, chain: tuple[str, ...]) -> Type:
+            if key in self.types:
+                return self.types[key]
+            parent_tok = parent_of[key]
+            parent = self.types[ROOT_TYPE]
+            if parent_tok is not None:
+                pkey = parent_tok.lower
+                if pkey in chain or pkey == key:
+                    raise self.r.error(
+                        parent_tok, f"type {spelling[key].text!r} has a cyclic parent"
+                    )
+                if pkey not in parent_of and pkey not in self.types:
+                    raise self.r.error(parent_tok, f"unknown type {parent_tok.text!r}")
+                parent = build(pkey, (*chain, key))
+            t = Type(spelling[key].text, parent)
+            self.types[key] = t
+            return t
+
+        for key in parent_of:
+            build(key, ())
+        # Declaration order, even where a parent is declared after its subtype.
+        root = self.types[ROOT_TYPE]
+        self.types = {ROOT_TYPE: root, **{key: self.types[key] for key in parent_of}}
+
+    def type_of(self, tok: _Token | None) -> Type:
+        if tok is None:
+            return self.types[ROOT_TYPE]
+        t = self.types.get(tok.lower)
+        if t is None:
+            raise self.r.error(tok, f"unknown type {tok.text!r}")
+        return t
+
+    def predicate_section(self, sec: _List) -> None:
+        for node in sec.items[1:]:
+            if not isinstance(node, _List) or not node.items:
+                raise self.r.error(node, "expected a predicate declaration such as (On ?a ?b)")
+            name = self.r.name(node.items[0], "predicate")
+            if name.lower in self.predicates:
+                raise self.r.error(name, f"predicate {name.text!r} is declared twice")
+            args = self.r.typed_list(node.items[1:], "predicate argument", variables=True)
+            types = tuple(self.type_of(t) for _, t in args)
+            self.predicates[name.lower] = Predicate(name.text, types)
+
+    def action(self, sec: _List) -> tuple[LiftedOperator, _Token]:
+        items = sec.items
+        if len(items) < 2:
+            raise self.r.error(sec, "(:action ...) lacks a name")
+        name = self.r.name(items[1], "action")
+        parts: dict[str, _Node] = {}
+        i = 2
+        while i < len(items):
+            key = items[i]
+            if not isinstance(key, _Token) or not key.text.startswith(":"):
+                raise self.r.error(
+                    key, f"action {name.text}: expected :parameters, :precondition or :effect"
+                )
+            if key.lower not in (":parameters", ":precondition", ":effect"):
+                raise self.r.error(key, f"action {name.text}: unsupported field {key.text!r}")
+            if key.lower in parts:
+                raise self.r.error(key, f"action {name.text}: duplicate field {key.text!r}")
+            if i + 1 >= len(items):
+                raise self.r.error(key, f"action {name.text}: {key.text} has no value")
+            parts[key.lower] = items[i + 1]
+            i += 2
+
+        params: dict[str, Variable] = {}
+        if ":parameters" in parts:
+            plist = parts[":parameters"]
+            if not isinstance(plist, _List):
+                raise self.r.error(plist, f"action {name.text}: :parameters must be a list")
+            for tok, type_tok in self.r.typed_list(plist.items, "parameter", variables=True):
+                if tok.lower in params:
+                    raise self.r.error(
+                        tok, f"action {name.text}: parameter {tok.text} is declared twice"
+                    )
+                params[tok.lower] = Variable(tok.text, self.type_of(type_tok))
+
+        pre: list[LiftedAtom] = []
+        if ":precondition" in parts:
+            for literal, negated in self.conjunction(
+                parts[":precondition"], f"action {name.text} precondition"
+            ):
+                if negated:
+                    raise self.r.error(
+                        literal,
+                        f"action {name.text}: negative preconditions (not ...) are not supported",
+                    )
+                pre.append(self.lifted_atom(literal, params, name.text))
+        add: list[LiftedAtom] = []
+        delete: list[LiftedAtom] = []
+        if ":effect" in parts:
+            for literal, negated in self.conjunction(
+                parts[":effect"], f"action {name.text} effect"
+            ):
+                (delete if negated else add).append(self.lifted_atom(literal, params, name.text))
+        op = LiftedOperator(
+            name.text, tuple(params.values()), frozenset(pre), frozenset(add), frozenset(delete)
+        )
+        return op, name
+
+    def conjunction(self, node: _Node, where: str) -> list[tuple[_List, bool]]:
+        """`()`, `(and l1 l2 ...)` or one literal -> [(atom list node, negated)]."""
+        if not isinstance(node, _List):
+            raise self.r.error(node, f"{where}: expected an atom or (and ...), got {node.text!r}")
+        if not node.items:
+            return []
+        head = node.items[0]
+        literals: Sequence[_Node] = node.items[1:] if _is_word(head, "and") else (node,)
+        out: list[tuple[_List, bool]] = []
+        for lit in literals:
+            out.append(self.literal(lit, where))
+        return out
+
+    def literal(self, node: _Node, where: str) -> tuple[_List, bool]:
+        if not isinstance(node, _List) or not node.items:
+            raise self.r.error(node, f"{where}: expected an atom such as (HandEmpty)")
+        head = node.items[0]
+        if isinstance(head, _Token) and head.lower == "not":
+            if len(node.items) != 2 or not isinstance(node.items[1], _List):
+                raise self.r.error(node, f"{where}: expected (not (ATOM ...))")
+            inner = node.items[1]
+            if not inner.items or _is_word(inner.items[0], "not"):
+                raise self.r.error(inner, f"{where}: expected an atom inside (not ...)")
+            _reject_connective(self.r, inner, where)
+            return inner, True
+        _reject_connective(self.r, node, where)
+        return node, False
+
+    def lifted_atom(self, node: _List, params: dict[str, Variable], action: str) -> LiftedAtom:
+        pred = self.predicate(node)
+        args: list[Variable] = []
+        for arg in node.items[1:]:
+            if not isinstance(arg, _Token):
+                raise self.r.error(arg, f"action {action}: expected a variable, got a list")
+            if not arg.text.startswith("?"):
+                raise self.r.error(
+                    arg,
+                    f"action {action}: {arg.text!r} is not a variable (constants in action "
+                    "bodies are not supported)",
+                )
+            var = params.get(arg.lower)
+            if var is None:
+                known = ", ".join(v.name for v in params.values()) or "none"
+                raise self.r.error(
+                    arg, f"undefined variable {arg.text} in action {action} (parameters: {known})"
+                )
+            args.append(var)
+        self.check_args(
+            pred, [(a, v.type, v.name) for a, v in zip(node.items[1:], args, strict=True)]
+        )
+        return LiftedAtom(pred, tuple(args))
+
+    def predicate(self, node: _List) -> Predicate:
+        head = node.items[0]
+        if not isinstance(head, _Token):
+            raise self.r.error(head, "expected a predicate name, got a list")
+        pred = self.predicates.get(head.lower)
+        if pred is None:
+            raise self.r.error(head, f"unknown predicate {head.text!r}")
+        n = len(node.items) - 1
+        if n != pred.arity:
+            raise self.r.error(
+                head, f"wrong arity: predicate {pred.name} takes {pred.arity} argument(s), got {n}"
+            )
+        return pred
+
+    def check_args(self, pred: Predicate, args: Sequence[tuple[_Node, Type, str]]) -> None:
+        for (tok, t, label), want in zip(args, pred.types, strict=True):
+            if not t.is_subtype_of(want):
+                raise self.r.error(
+                    tok, f"wrong type: {label} has type {t}, predicate {pred.name} expects {want}"
+                )
+
+
+def _reject_connective(reader: _Reader, node: _List, where: str) -> None:
+    head = node.items[0]
+    if isinstance(head, _Token):
+        word = head.lower
+        if word in ("or", "imply", "forall", "exists", "when", "and"):
+            raise reader.error(head, f"{where}: '{head.text}' is not supported here (STRIPS only)")
+        if word == "=":
+            raise reader.error(head, f"{where}: equality (= ...) is not supported")
+
+
+def parse_domain(text: str, file: str = "<string>") -> Domain:
+    """Parse a PDDL domain text; `file` names it in error messages."""
+    return _DomainParser(_Reader(text, file)).parse()
+
+
+def read_domain(path: str | Path) -> Domain:
+    return parse_domain(Path(path).read_text(), file=str(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Problems
+
+
+def parse_problem(text: str, domain: Domain, file: str = "<string>") -> Problem:
+    """Parse a PDDL problem text against `domain`; `file` names it in error messages."""
+    r = _Reader(text, file)
+    _, name_tok, sections = r.define("problem")
+    by_key = _keyword_sections(r, sections, (":domain", ":objects", ":init", ":goal"), ())
+    if ":domain" not in by_key:
+        raise r.error(name_tok, f"problem {name_tok.text}: missing (:domain NAME)")
+    dsec = by_key[":domain"][0]
+    if len(dsec.items) != 2:
+        raise r.error(dsec, "expected (:domain NAME)")
+    dtok = r.name(dsec.items[1], "domain")
+    if dtok.lower != domain.name.lower():
+        raise r.error(
+            dtok, f"domain name mismatch: problem is for {dtok.text!r}, got domain {domain.name!r}"
+        )
+
+    types = {k.lower(): t for k, t in domain.types.items()}
+    constants = {k.lower(): o for k, o in domain.constants.items()}
+    objects: dict[str, Object] = {}  # lower-case name -> Object
+    for sec in by_key.get(":objects", []):
+        for tok, type_tok in r.typed_list(sec.items[1:], "object", variables=False):
+            if tok.lower in objects or tok.lower in constants:
+                raise r.error(tok, f"object {tok.text!r} is declared twice")
+            if type_tok is None:
+                t = types[ROOT_TYPE]
+            else:
+                t = types.get(type_tok.lower)  # type: ignore[assignment]
+                if t is None:
+                    raise r.error(type_tok, f"unknown type {type_tok.text!r}")
+            objects[tok.lower] = Object(tok.text, t)
+    visible = {**constants, **objects}
+    predicates = {k.lower(): p for k, p in domain.predicates.items()}
+
+    def ground_atom(node: _Node, where: str) -> GroundAtom:
+        if not isinstance(node, _List) or not node.items:
+            raise r.error(node, f"{where}: expected a ground atom such as (HandEmpty)")
+        head = node.items[0]
+        if isinstance(head, _Token) and head.lower == "not":
+            raise r.error(head, f"{where}: negative literals (not ...) are not supported")
+        _reject_connective(r, node, where)
+        if not isinstance(head, _Token):
+            raise r.error(head, f"{where}: expected a predicate name, got a list")
+        pred = predicates.get(head.lower)
+        if pred is None:
+            raise r.error(head, f"unknown predicate {head.text!r}")
+        n = len(node.items) - 1
+        if n != pred.arity:
+            raise r.error(
+                head, f"wrong arity: predicate {pred.name} takes {pred.arity} argument(s), got {n}"
+            )
+        objs: list[Object] = []
+        for arg, want in zip(node.items[1:], pred.types, strict=True):
+            if not isinstance(arg, _Token):
+                raise r.error(arg, f"{where}: expected an object name, got a list")
+            if arg.text.startswith("?"):
+                raise r.error(arg, f"{where}: variable {arg.text} in a ground atom")
+            obj = visible.get(arg.lower)
+            if obj is None:
+                raise r.error(arg, f"unknown object {arg.text!r}")
+            if not obj.is_instance(want):
+                raise r.error(
+                    arg,
+                    f"wrong type: object {obj.name} has type {obj.type}, "
+                    f"predicate {pred.name} expects {want}",
+                )
+            objs.append(obj)
+        return GroundAtom(pred, tuple(objs))
+
+    init = frozenset(
+        ground_atom(n, "init") for sec in by_key.get(":init", []) for n in sec.items[1:]
+    )
+    if ":goal" not in by_key:
+        raise r.error(name_tok, f"problem {name_tok.text}: missing (:goal ...)")
+    gsec = by_key[":goal"][0]
+    if len(gsec.items) != 2:
+        raise r.error(gsec, "expected (:goal ATOM) or (:goal (and ATOM ...))")
+    gnode = gsec.items[1]
+    if not isinstance(gnode, _List):
+        raise r.error(gnode, "expected (:goal ATOM) or (:goal (and ATOM ...))")
+    goal_nodes: Sequence[_Node]
+    if not gnode.items:
+        goal_nodes = ()
+    elif _is_word(gnode.items[0], "and"):
+        goal_nodes = gnode.items[1:]
+    else:
+        goal_nodes = (gnode,)
+    goal = frozenset(ground_atom(n, "goal") for n in goal_nodes)
+    return Problem(
+        name=name_tok.text,
+        domain_name=domain.name,
+        objects={o.name: o for o in objects.values()},
+        init=init,
+        goal=goal,
+        constants=dict(domain.constants),
+    )
+
+
+def read_problem(path: str | Path, domain: Domain) -> Problem:
+    return parse_problem(Path(path).read_text(), domain, file=str(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Writers (deterministic: atoms sorted, declarations in dict order)
+
+
+def _lifted_key(atom: LiftedAtom) -> tuple[str, tuple[str, ...]]:
+    return atom.predicate.name, tuple(v.name for v in atom.variables)
+
+
+def _lifted_str(atom: LiftedAtom) -> str:
+    return "(" + " ".join([atom.predicate.name, *(v.name for v in atom.variables)]) + ")"
+
+
+def _ground_str(atom: GroundAtom) -> str:
+    return "(" + " ".join([atom.predicate.name, *(o.name for o in atom.objects)]) + ")"
+
+
+def _typed_runs(pairs: Sequence[tuple[str, str]]) -> list[str]:
+    """Group consecutive (name, type) pairs of one type: ['a b - t', 'c - u']."""
+    lines: list[str] = []
+    i = 0
+    while i < len(pairs):
+        j = i
+        while j < len(pairs) and pairs[j][1] == pairs[i][1]:
+            j += 1
+        lines.append(" ".join(n for n, _ in pairs[i:j]) + f" - {pairs[i][1]}")
+        i = j
+    return lines
+
+
+def _predicate_args(pred: Predicate) -> str:
+    """Predicates keep only argument types, so variable names are derived from the type names."""
+    counts = {t.name: sum(u.name == t.name for u in pred.types) for t in pred.types}
+    seen: dict[str, int] = {}
+    parts = []
+    for t in pred.types:
+        base = t.name.lower()
+        if counts[t.name] > 1:
+            seen[t.name] = seen.get(t.name, 0) + 1
+            base = f"{base}{seen[t.name]}"
+        parts.append(f"?{base} - {t.name}")
+    return " ".join(parts)
+
+
+def write_domain(domain: Domain) -> str:
+    """Domain as PDDL text; `parse_domain(write_domain(d)) == d`."""
+    out = [f"(define (domain {domain.name})", "  (:requirements :strips :typing)"]
+    types = [(t.name, t.parent.name) for t in domain.types.values() if t.parent is not None]
+    if types:
+        out.append("  (:types")
+        out += [f"    {line}" for line in _typed_runs(types)]
+        out.append("  )")
+    if domain.constants:
+        out.append("  (:constants")
+        consts = [(o.name, o.type.name) for o in domain.constants.values()]
+        out += [f"    {line}" for line in _typed_runs(consts)]
+        out.append("  )")
+    out.append("  (:predicates")
+    for p in domain.predicates.values():
+        args = _predicate_args(p)
+        out.append(f"    ({p.name}{' ' + args if args else ''})")
+    out.append("  )")
+    for op in domain.operators.values():
+        params = " ".join(f"{v.name} - {v.type.name}" for v in op.parameters)
+        pre = " ".join(_lifted_str(a) for a in sorted(op.preconditions, key=_lifted_key))
+        eff = [_lifted_str(a) for a in sorted(op.add_effects, key=_lifted_key)]
+        eff += [f"(not {_lifted_str(a)})" for a in sorted(op.delete_effects, key=_lifted_key)]
+        out += [
+            f"  (:action {op.name}",
+            f"    :parameters ({params})",
+            f"    :precondition (and{' ' + pre if pre else ''})",
+            f"    :effect (and{' ' + ' '.join(eff) if eff else ''})",
+            "  )",
+        ]
+    out.append(")")
+    return "\n".join(out) + "\n"
+
+
+def write_problem(problem: Problem) -> str:
+    """Problem as PDDL text; `parse_problem(write_problem(p), domain) == p`."""
+    out = [f"(define (problem {problem.name})", f"  (:domain {problem.domain_name})"]
+    if problem.objects:
+        out.append("  (:objects")
+        objs = [(o.name, o.type.name) for o in problem.objects.values()]
+        out += [f"    {line}" for line in _typed_runs(objs)]
+        out.append("  )")
+    out.append("  (:init")
+    out += [f"    {_ground_str(a)}" for a in sorted(problem.init)]
+    out.append("  )")
+    out.append("  (:goal (and")
+    out += [f"    {_ground_str(a)}" for a in sorted(problem.goal)]
+    out.append("  ))")
+    out.append(")")
+    return "\n".join(out) + "\n"
