@@ -431,9 +431,9 @@ class _DomainParser:
             for literal, negated in self.conjunction(
                 parts[":precondition"], f"action {name.text} precondition"
             ):
-                if negated:
+                if negated is not None:
                     raise self.r.error(
-                        literal,
+                        negated,
                         f"action {name.text}: negative preconditions (not ...) are not supported",
                     )
                 pre.append(self.lifted_atom(literal, params, name.text))
@@ -443,26 +443,27 @@ class _DomainParser:
             for literal, negated in self.conjunction(
                 parts[":effect"], f"action {name.text} effect"
             ):
-                (delete if negated else add).append(self.lifted_atom(literal, params, name.text))
+                target = add if negated is None else delete
+                target.append(self.lifted_atom(literal, params, name.text))
         op = LiftedOperator(
             name.text, tuple(params.values()), frozenset(pre), frozenset(add), frozenset(delete)
         )
         return op, name
 
-    def conjunction(self, node: _Node, where: str) -> list[tuple[_List, bool]]:
-        """`()`, `(and l1 l2 ...)` or one literal -> [(atom list node, negated)]."""
+    def conjunction(self, node: _Node, where: str) -> list[tuple[_List, _Token | None]]:
+        """`()`, `(and l1 l2 ...)` or one literal -> [(atom, its `not` token or None)]."""
         if not isinstance(node, _List):
             raise self.r.error(node, f"{where}: expected an atom or (and ...), got {node.text!r}")
         if not node.items:
             return []
         head = node.items[0]
         literals: Sequence[_Node] = node.items[1:] if _is_word(head, "and") else (node,)
-        out: list[tuple[_List, bool]] = []
+        out: list[tuple[_List, _Token | None]] = []
         for lit in literals:
             out.append(self.literal(lit, where))
         return out
 
-    def literal(self, node: _Node, where: str) -> tuple[_List, bool]:
+    def literal(self, node: _Node, where: str) -> tuple[_List, _Token | None]:
         if not isinstance(node, _List) or not node.items:
             raise self.r.error(node, f"{where}: expected an atom such as (HandEmpty)")
         head = node.items[0]
@@ -473,9 +474,9 @@ class _DomainParser:
             if not inner.items or _is_word(inner.items[0], "not"):
                 raise self.r.error(inner, f"{where}: expected an atom inside (not ...)")
             _reject_connective(self.r, inner, where)
-            return inner, True
+            return inner, head
         _reject_connective(self.r, node, where)
-        return node, False
+        return node, None
 
     def lifted_atom(self, node: _List, params: dict[str, Variable], action: str) -> LiftedAtom:
         pred = self.predicate(node)

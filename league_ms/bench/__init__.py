@@ -1,0 +1,1 @@
+"""Benchmarks behind `league-ms bench ...`: each module has a typed config and `main(cfg)`."""
