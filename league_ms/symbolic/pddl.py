@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from league_ms.symbolic.structs import (
+    ROOT_TYPE_NAME,
     GroundAtom,
     LiftedAtom,
     LiftedOperator,
@@ -31,8 +32,10 @@ from league_ms.symbolic.structs import (
     Variable,
 )
 
-ROOT_TYPE = "object"
-"""The implicit root of every PDDL type hierarchy."""
+ROOT_TYPE = ROOT_TYPE_NAME
+"""The implicit root of every PDDL type hierarchy. Types declared without a parent (or with
+`- object`) get no parent at all, so they equal hand-built top-level types such as `Type("peg")`;
+`Type.is_subtype_of` treats the parentless `object` as everyone's supertype."""
 
 SUPPORTED_REQUIREMENTS = (":strips", ":typing")
 
@@ -353,8 +356,8 @@ class _DomainParser:
             if key in self.types:
                 return self.types[key]
             parent_tok = parent_of[key]
-            parent = self.types[ROOT_TYPE]
-            if parent_tok is not None:
+            parent: Type | None = None
+            if parent_tok is not None and parent_tok.lower != ROOT_TYPE:
                 pkey = parent_tok.lower
                 if pkey in chain or pkey == key:
                     raise self.r.error(
@@ -694,7 +697,11 @@ def _predicate_args(pred: Predicate) -> str:
 def write_domain(domain: Domain) -> str:
     """Domain as PDDL text; `parse_domain(write_domain(d)) == d`."""
     out = [f"(define (domain {domain.name})", "  (:requirements :strips :typing)"]
-    types = [(t.name, t.parent.name) for t in domain.types.values() if t.parent is not None]
+    types = [
+        (t.name, t.parent.name if t.parent is not None else ROOT_TYPE)
+        for t in domain.types.values()
+        if t.name != ROOT_TYPE
+    ]
     if types:
         out.append("  (:types")
         out += [f"    {line}" for line in _typed_runs(types)]

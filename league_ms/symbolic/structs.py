@@ -18,6 +18,9 @@ import torch
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
 
+ROOT_TYPE_NAME = "object"
+"""PDDL's implicit root type: every type is a subtype of `Type(ROOT_TYPE_NAME)`."""
+
 
 class SymbolicError(ValueError):
     """A symbolic struct was built from inconsistent parts (wrong arity, unknown variable, ...)."""
@@ -56,7 +59,13 @@ class Type:
         return tuple(chain)
 
     def is_subtype_of(self, other: Type) -> bool:
-        return other in self.ancestors
+        """`other` is this type or an ancestor; every type is a subtype of the root `object`.
+
+        The parentless `Type("object")` is PDDL's implicit root, so top-level types need no
+        parent: a hand-built `Type("peg")` equals the `peg` the PDDL reader makes, and still
+        fits an untyped (`object`) argument.
+        """
+        return other in self.ancestors or (other.parent is None and other.name == ROOT_TYPE_NAME)
 
     def __str__(self) -> str:
         return self.name
