@@ -1,0 +1,181 @@
+"""Joint-space planning with OMPL 2.0.1 (nanobind) against a `CollisionChecker`.
+
+RRTConnect by default (any geometric planner of the wheel by name), several IK goals at once via
+`GoalStates`, stop at the first exact solution, then shortcut + vertex reduction, then a dense
+re-check in the `exact` view (see `collision`). A path that fails the dense check is re-planned
+while time is left; no unchecked path is ever returned.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from league_ms.motion.collision import CollisionChecker
+from league_ms.motion.result import MotionError, MotionResult, MotionStatus, MotionTimings
+
+PLANNERS = (
+    "RRTConnect",
+    "RRT",
+    "RRTstar",
+    "InformedRRTstar",
+    "SORRTstar",
+    "AORRTC",
+    "BITstar",
+    "FMT",
+    "BFMT",
+    "PRM",
+    "PRMstar",
+    "KPIECE1",
+    "BKPIECE1",
+    "LBKPIECE1",
+)
+"""Geometric planners shipped in the `ompl==2.0.1` wheel."""
+
+ou.setLogLevel(ou.LOG_ERROR)
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's global RNG; only effective before the first planner of the process exists."""
+    ou.RNG.setSeed(int(seed))
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Search, simplification and validity-resolution settings of the joint-space planner."""
+
+    planner: str = "RRTConnect"
+    """OMPL geometric planner name (one of `PLANNERS`)."""
+    time_limit: float = 1.0
+    """Seconds for the search (stops earlier at the first exact solution)."""
+    simplify: bool = True
+    """Shortcut the raw path and drop redundant vertices (far shorter, smoother motions)."""
+    simplify_steps: int = 40
+    """Max shortcut attempts per simplification pass (OMPL's default scales with path size)."""
+    resolution: float = 0.01
+    """OMPL edge-check spacing as a fraction of the joint space extent (0.01 = 0.13 rad)."""
+    range: float = 0.0
+    """Planner step size in rad; 0 keeps OMPL's default (0.2 x extent for RRTConnect)."""
+    replans: int = 2
+    """Extra searches allowed when a path fails the dense re-check."""
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise MotionError(f"unknown OMPL planner {self.planner!r}; choose from {PLANNERS}")
+        if self.resolution <= 0 or self.time_limit < 0:
+            raise MotionError(
+                f"resolution={self.resolution} must be > 0 and time_limit={self.time_limit} >= 0"
+            )
+
+
+def _make_planner(si: ob.SpaceInformation, cfg: PlannerConfig) -> ob.Planner:
+    planner = getattr(og, cfg.planner)(si)
+    if cfg.range > 0 and hasattr(planner, "setRange"):
+        planner.setRange(cfg.range)
+    return planner
+
+
+def plan_joint_path(
+    checker: CollisionChecker,
+    start: np.ndarray,
+    goals: list[np.ndarray],
+    config: PlannerConfig | None = None,
+    timings: MotionTimings | None = None,
+) -> MotionResult:
+    """Plan from `start` to any of `goals` (collision-free IK solutions) in the padded view."""
+    cfg = config or PlannerConfig()
+    timings = timings or MotionTimings()
+    robot = checker.robot
+    dof = len(robot.lower)
+    space = ob.RealVectorStateSpace(dof)
+    bounds = ob.RealVectorBounds(dof)
+    for i in range(dof):
+        bounds.setLow(i, float(robot.lower[i]))
+        bounds.setHigh(i, float(robot.upper[i]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: checker.is_valid(np.array(s[0:dof])))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(cfg.resolution)
+    start_state = space.allocState()
+    start_state[0:dof] = [float(v) for v in np.clip(start, robot.lower, robot.upper)]
+    ss.setStartState(start_state)
+    goal_states = ob.GoalStates(si)
+    for g in goals:
+        st = space.allocState()
+        st[0:dof] = [float(v) for v in g]
+        goal_states.addState(st)
+    ss.setGoal(goal_states)
+    ss.setPlanner(_make_planner(si, cfg))
+    checker.set_goals(goals)
+
+    deadline = time.perf_counter() + cfg.time_limit
+    message = ""
+    for attempt in range(cfg.replans + 1):
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            break
+        if attempt:
+            ss.clear()
+        t0 = time.perf_counter()
+        ptc = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(remaining),
+            ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()),
+        )
+        status = ss.solve(ptc)
+        timings.plan += time.perf_counter() - t0
+        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION:
+            if status.getStatus() in (
+                ob.PlannerStatus.TIMEOUT,
+                ob.PlannerStatus.APPROXIMATE_SOLUTION,
+            ):
+                return MotionResult(
+                    MotionStatus.TIMEOUT,
+                    f"{cfg.planner} found no exact path within {cfg.time_limit:.3g} s "
+                    f"(planner status {status.asString()})",
+                    env_idx=checker.scene.env_idx,
+                    timings=timings,
+                )
+            return MotionResult(
+                MotionStatus.NO_PATH,
+                f"{cfg.planner} failed with planner status {status.asString()}",
+                env_idx=checker.scene.env_idx,
+                timings=timings,
+            )
+        path = ss.getSolutionPath()
+        t0 = time.perf_counter()
+        if cfg.simplify:
+            simplifier = og.PathSimplifier(si)
+            simplifier.reduceVertices(path, cfg.simplify_steps)
+            simplifier.ropeShortcutPath(path)
+            simplifier.reduceVertices(path, cfg.simplify_steps)
+        timings.simplify += time.perf_counter() - t0
+        waypoints = np.array(
+            [path.getState(i)[0:dof] for i in range(path.getStateCount())], dtype=float
+        )
+        t0 = time.perf_counter()
+        bad = checker.first_invalid_state(waypoints)
+        timings.check += time.perf_counter() - t0
+        if bad is None:
+            goal = min(goals, key=lambda g: float(np.abs(g - waypoints[-1]).max()))
+            return MotionResult(
+                MotionStatus.SUCCESS,
+                "",
+                env_idx=checker.scene.env_idx,
+                path=waypoints,
+                goal_qpos=goal,
+                timings=timings,
+            )
+        pairs = checker.colliding_pairs(bad)
+        message = f"dense re-check found a collision {pairs} on attempt {attempt + 1}"
+    return MotionResult(
+        MotionStatus.NO_PATH if message else MotionStatus.TIMEOUT,
+        message or f"time limit {cfg.time_limit:.3g} s spent before a checked path was found",
+        env_idx=checker.scene.env_idx,
+        timings=timings,
+    )
