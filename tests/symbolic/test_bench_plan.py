@@ -1,0 +1,53 @@
+"""`bench plan`: generated StowHammer problems and the benchmark rows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from league_ms.bench.plan import BenchPlanConfig, main, stow_hammer_problem
+from league_ms.symbolic.pddl import parse_problem, read_domain, write_problem
+from league_ms.symbolic.search import plan_task
+
+DOMAIN = Path(__file__).resolve().parents[2] / "examples/pddl/stow_hammer/domain.pddl"
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_generated_problem_is_valid_pddl_with_a_4n_step_optimal_plan(n: int):
+    domain = read_domain(DOMAIN)
+    problem = stow_hammer_problem(domain, n, seed=7)
+    assert parse_problem(write_problem(problem), domain) == problem
+    assert len(problem.objects) == 2 * n and len(problem.goal) == 2 * n
+    stowed = {a.objects[1].name for a in problem.goal if a.predicate.name == "InCabinet"}
+    assert len(stowed) == n  # every hammer has its own cabinet
+    result = plan_task(problem.task, list(domain.operators.values()), "astar", "hmax")
+    assert len(result.plan) == 4 * n
+
+
+def test_bench_rows_and_markdown(tmp_path: Path):
+    out = tmp_path / "plan.md"
+    rows = main(BenchPlanConfig(sizes=(2, 3), repeats=1, out=str(out)))
+    assert [(r["n"], r["planner"]) for r in rows] == [
+        (n, p) for n in (2, 3) for p in ("astar+hmax", "astar+hadd", "gbfs+hff")
+    ]
+    for r in rows:
+        assert r["status"] == "ok"
+        assert r["plan_length"] == 4 * r["n"]
+        assert r["total_ms"] >= r["search_ms"] > 0 and r["grounding_ms"] > 0
+    text = out.read_text().splitlines()
+    assert text[0].startswith("| n | planner | status |") and len(text) == 2 + len(rows)
+
+
+def test_a_planner_over_the_time_limit_is_reported_and_skipped_afterwards():
+    rows = main(BenchPlanConfig(sizes=(6, 7), repeats=1, time_limit=0.0))
+    assert {r["status"] for r in rows if r["n"] == 6} == {"timeout"}
+    assert {r["status"] for r in rows if r["n"] == 7} == {"skipped"}
+    assert all(r["plan_length"] is None for r in rows)
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError, match="repeats must be >= 1"):
+        main(BenchPlanConfig(sizes=(2,), repeats=0))
+    with pytest.raises(ValueError, match="at least one hammer"):
+        stow_hammer_problem(read_domain(DOMAIN), 0)
