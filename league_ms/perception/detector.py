@@ -1,0 +1,301 @@
+"""AprilTag detection (pupil-apriltags) and per-tag pose (IPPE_SQUARE PnP on undistorted corners).
+
+Each detection passes gates before it is trusted: id in the configured tag set, no bit errors,
+decision margin, apparent size, PnP reprojection error and (optionally) the IPPE ambiguity
+ratio. Everything that fails a gate is returned as a `RejectedTag` with the reason, so callers
+can report "tag 7 seen but ignored (not in the config)" instead of silently dropping it.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from league_ms.perception.camera import CameraModel
+from league_ms.perception.errors import ImageError
+from league_ms.perception.geometry import F64, transform_from_rvec_tvec
+from league_ms.perception.tags import (
+    APRILTAG_TO_TLTRBRBL,
+    FAMILY,
+    TagSource,
+    tag_corners,
+)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """AprilTag detector and per-tag gating settings."""
+
+    family: str = FAMILY
+    """Tag family; only tag36h11 is supported."""
+    tag_source: TagSource = TagSource.OFFICIAL
+    """Which generator the printed tags came from (OpenCV's images are rotated by 180 degrees)."""
+    quad_decimate: float = 2.0
+    """libapriltag quad decimation: 2 is ~3x faster than 1 at equal accuracy, but finds fewer
+    small (far) tags."""
+    quad_sigma: float = 0.0
+    """Gaussian blur (pixels) before quad detection; helps noisy images."""
+    refine_edges: bool = True
+    """Snap quad edges to strong gradients (needed for sub-pixel corners after decimation)."""
+    decode_sharpening: float = 0.25
+    """Sharpening of the decoded image; helps small tags."""
+    threads: int = 1
+    """Detector threads (the target machine has 2 shared cores)."""
+    max_hamming: int = 0
+    """Reject detections with more corrected bit errors than this (0: exact codes only)."""
+    min_decision_margin: float = 20.0
+    """Reject weak decodes (libapriltag's decision margin; blurred or tiny tags score low)."""
+    min_side_px: float = 10.0
+    """Reject tags whose shortest edge is shorter than this in the image."""
+    max_reprojection_error_px: float = 1.0
+    """Reject a tag whose best PnP pose reprojects its corners worse than this (RMS, pixels)."""
+    min_ambiguity_ratio: float = 0.0
+    """Reject a tag when err(2nd IPPE solution) / err(best) is below this (pose-flip risk);
+    0 disables the gate. Multi-tag objects resolve flips by joint refinement instead."""
+    corner_offset_px: float = -0.5
+    """Added to libapriltag's corners to reach OpenCV's pixel convention (AprilTag puts pixel
+    centres at +0.5)."""
+
+    def __post_init__(self) -> None:
+        if self.family != FAMILY:
+            raise ValueError(
+                f"DetectorConfig.family: only {FAMILY!r} is supported, got {self.family!r}"
+            )
+        if not isinstance(self.tag_source, TagSource):
+            object.__setattr__(self, "tag_source", TagSource(self.tag_source))
+        if self.quad_decimate < 1.0:
+            raise ValueError(f"DetectorConfig.quad_decimate must be >= 1, got {self.quad_decimate}")
+        if self.threads < 1:
+            raise ValueError(f"DetectorConfig.threads must be >= 1, got {self.threads}")
+        if self.max_hamming < 0:
+            raise ValueError(f"DetectorConfig.max_hamming must be >= 0, got {self.max_hamming}")
+        if self.max_reprojection_error_px <= 0:
+            raise ValueError(
+                "DetectorConfig.max_reprojection_error_px must be positive, got "
+                f"{self.max_reprojection_error_px}"
+            )
+
+
+class RejectReason(enum.Enum):
+    """Why a detected tag was not used."""
+
+    UNKNOWN_ID = "tag id is not in the configuration"
+    HAMMING = "decoded with bit errors"
+    DECISION_MARGIN = "decision margin too low (blur, glare or a tiny tag)"
+    TOO_SMALL = "tag too small in the image"
+    REPROJECTION = "PnP reprojection error too high"
+    AMBIGUOUS = "IPPE pose ambiguous (two poses explain the corners almost equally well)"
+    DUPLICATE = "tag id detected more than once in one frame"
+    BEHIND_CAMERA = "no PnP solution in front of the camera"
+
+
+@dataclass(frozen=True, eq=False)
+class TagDetection:
+    """One accepted tag: its corners and its pose in the camera frame."""
+
+    tag_id: int
+    size: float
+    """Edge of the black square, metres."""
+    corners: F64
+    """(4, 2) undistorted corners, OpenCV pixel convention, in `tag_corners` order (TL, TR, BR,
+    BL of the printed tag)."""
+    T_cam_tag: F64
+    """Pose of the printed tag frame in the camera optical frame (best IPPE solution)."""
+    T_cam_tag_alt: F64 | None
+    """The other IPPE solution (a mirrored tilt), kept so multi-tag fusion can resolve flips."""
+    reprojection_error_px: float
+    """RMS corner reprojection error of `T_cam_tag`."""
+    ambiguity_ratio: float
+    """err(alternative) / err(best); large means unambiguous (inf without an alternative)."""
+    decision_margin: float
+    hamming: int
+    side_px: float
+    """Shortest edge of the tag in the image, pixels."""
+
+
+@dataclass(frozen=True, eq=False)
+class RejectedTag:
+    """A detected tag that failed a gate, with the reason and a message giving the numbers."""
+
+    tag_id: int
+    reason: RejectReason
+    message: str
+
+
+@dataclass(frozen=True, eq=False)
+class FrameDetections:
+    """All detections of one image: accepted tags and rejected ones."""
+
+    detections: tuple[TagDetection, ...]
+    rejected: tuple[RejectedTag, ...]
+    image_size: tuple[int, int]
+    """(width, height) of the image."""
+    camera: CameraModel = field(repr=False)
+
+    @cached_property
+    def by_id(self) -> dict[int, TagDetection]:
+        return {d.tag_id: d for d in self.detections}
+
+    @property
+    def unknown_ids(self) -> frozenset[int]:
+        """Ids seen in the image that no configured object or board uses (ignored)."""
+        return frozenset(r.tag_id for r in self.rejected if r.reason is RejectReason.UNKNOWN_ID)
+
+    def rejected_ids(self, reason: RejectReason | None = None) -> frozenset[int]:
+        return frozenset(r.tag_id for r in self.rejected if reason is None or r.reason is reason)
+
+
+def to_gray_u8(image: NDArray, where: str = "image") -> NDArray[np.uint8]:
+    """Grayscale uint8 view of an RGB(A)/gray image; floats must be in [0, 1]."""
+    img = np.asarray(image)
+    if img.dtype == np.uint8:
+        pass
+    elif np.issubdtype(img.dtype, np.floating):
+        if img.size and (np.nanmin(img) < 0.0 or np.nanmax(img) > 1.0 + 1e-6):
+            raise ImageError(f"{where}: float images must lie in [0, 1], got dtype {img.dtype}")
+        img = (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    else:
+        raise ImageError(f"{where}: expected a uint8 or float image, got dtype {img.dtype}")
+    if img.ndim == 3:
+        if img.shape[2] == 1:
+            img = img[..., 0]
+        elif img.shape[2] == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+        elif img.shape[2] == 4:
+            img = cv2.cvtColor(img, cv2.COLOR_RGBA2GRAY)
+    return np.ascontiguousarray(img)
+
+
+def solve_tag_pose(corners: F64, size: float, K: F64) -> list[tuple[F64, float]]:
+    """IPPE_SQUARE solutions (T_cam_tag, RMS reprojection px) in front of the camera, best first.
+
+    `corners` are undistorted pixels in `tag_corners` order; the distortion is already removed,
+    so PnP runs with zero distortion.
+    """
+    obj = tag_corners(size)
+    n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+        obj, corners.reshape(4, 1, 2), K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+    )
+    sols = []
+    for i in range(n):
+        T = transform_from_rvec_tvec(rvecs[i], tvecs[i])
+        if T[2, 3] > 0:
+            sols.append((T, float(np.asarray(errs).reshape(-1)[i])))
+    sols.sort(key=lambda s: s[1])
+    return sols
+
+
+class TagDetector:
+    """Detects configured tags in images of one camera and estimates each tag's pose."""
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        tag_sizes: Mapping[int, float],
+        config: DetectorConfig | None = None,
+    ) -> None:
+        import pupil_apriltags
+
+        self.camera = camera
+        self.config = config or DetectorConfig()
+        bad = {i: s for i, s in tag_sizes.items() if not s > 0}
+        if bad:
+            raise ValueError(f"TagDetector: tag sizes must be positive, got {bad}")
+        self.tag_sizes = dict(tag_sizes)
+        c = self.config
+        self._detector = pupil_apriltags.Detector(
+            families=c.family,
+            nthreads=c.threads,
+            quad_decimate=c.quad_decimate,
+            quad_sigma=c.quad_sigma,
+            refine_edges=int(c.refine_edges),
+            decode_sharpening=c.decode_sharpening,
+        )
+        # printed-tag corner i sits at official corner _roll[i] (Rz(180) swaps TL<->BR, TR<->BL)
+        self._roll = np.array([2, 3, 0, 1] if c.tag_source is TagSource.OPENCV else [0, 1, 2, 3])
+
+    def detect(self, image: NDArray) -> FrameDetections:
+        """Detect, gate and pose every tag in `image` (HxW gray or HxWx3 RGB, uint8)."""
+        self.camera.check_image(image)
+        gray = to_gray_u8(image, f"camera {self.camera.name!r} image")
+        raw = self._detector.detect(gray)
+        counts = Counter(int(r.tag_id) for r in raw)
+        accepted: list[TagDetection] = []
+        rejected: list[RejectedTag] = []
+        for r in raw:
+            tid = int(r.tag_id)
+            outcome = self._process(r, tid, counts[tid])
+            (accepted if isinstance(outcome, TagDetection) else rejected).append(outcome)
+        return FrameDetections(
+            tuple(sorted(accepted, key=lambda d: d.tag_id)),
+            tuple(rejected),
+            (self.camera.width, self.camera.height),
+            self.camera,
+        )
+
+    def _process(self, r, tid: int, count: int) -> TagDetection | RejectedTag:
+        c = self.config
+        if tid not in self.tag_sizes:
+            return RejectedTag(
+                tid, RejectReason.UNKNOWN_ID, f"tag {tid} is not configured; ignored"
+            )
+        if count > 1:
+            return RejectedTag(
+                tid, RejectReason.DUPLICATE, f"tag {tid} appears {count} times in one image"
+            )
+        if r.hamming > c.max_hamming:
+            return RejectedTag(
+                tid, RejectReason.HAMMING, f"tag {tid}: {r.hamming} bit errors > {c.max_hamming}"
+            )
+        if r.decision_margin < c.min_decision_margin:
+            return RejectedTag(
+                tid,
+                RejectReason.DECISION_MARGIN,
+                f"tag {tid}: decision margin {r.decision_margin:.1f} < {c.min_decision_margin}",
+            )
+        official = np.asarray(r.corners, dtype=np.float64)[list(APRILTAG_TO_TLTRBRBL)]
+        raw_corners = official[self._roll] + c.corner_offset_px
+        side = float(np.linalg.norm(raw_corners - np.roll(raw_corners, 1, axis=0), axis=1).min())
+        if side < c.min_side_px:
+            return RejectedTag(
+                tid, RejectReason.TOO_SMALL, f"tag {tid}: {side:.1f} px edge < {c.min_side_px}"
+            )
+        corners = self.camera.undistort_points(raw_corners)
+        size = self.tag_sizes[tid]
+        sols = solve_tag_pose(corners, size, self.camera.K)
+        if not sols:
+            return RejectedTag(tid, RejectReason.BEHIND_CAMERA, f"tag {tid}: no pose with z > 0")
+        (T_best, err), alt = sols[0], (sols[1] if len(sols) > 1 else None)
+        ratio = float("inf") if alt is None else alt[1] / max(err, 1e-9)
+        if err > c.max_reprojection_error_px:
+            return RejectedTag(
+                tid,
+                RejectReason.REPROJECTION,
+                f"tag {tid}: reprojection {err:.2f} px > {c.max_reprojection_error_px}",
+            )
+        if ratio < c.min_ambiguity_ratio:
+            return RejectedTag(
+                tid,
+                RejectReason.AMBIGUOUS,
+                f"tag {tid}: ambiguity ratio {ratio:.2f} < {c.min_ambiguity_ratio}",
+            )
+        # solvePnP already ran in the printed frame (corners were re-ordered by _roll)
+        return TagDetection(
+            tag_id=tid,
+            size=size,
+            corners=corners,
+            T_cam_tag=T_best,
+            T_cam_tag_alt=None if alt is None else alt[0],
+            reprojection_error_px=err,
+            ambiguity_ratio=ratio,
+            decision_margin=float(r.decision_margin),
+            hamming=int(r.hamming),
+            side_px=side,
+        )
