@@ -1,0 +1,9 @@
+"""LEAGUE tasks as ManiSkill3 environments; importing this package registers them with gymnasium.
+
+Each module holds one task class (a `league_ms.envs.LeagueTaskEnv` subclass) and reads its PDDL
+domain and goals from `tasks/pddl/<task>/`.
+"""
+
+from tasks.stack_at_target import StackAtTargetEnv
+
+__all__ = ["StackAtTargetEnv"]

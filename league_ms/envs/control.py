@@ -1,0 +1,71 @@
+"""5-DoF end-effector control (paper Sec. IV-A): [dx, dy, dz, dyaw, gripper] at 20 Hz.
+
+The paper's Panda runs a robosuite OSC with five degrees of freedom: end-effector position, yaw
+about the vertical axis and the gripper. ManiSkill 3.0.1 has no such mode, so we map the 5-D action
+onto the 7-D `pd_ee_target_delta_pose` action [dx, dy, dz, droll, dpitch, dyaw, gripper] with roll
+and pitch held at zero. The *target* variant matters: it integrates deltas on the previous target
+pose, so roll and pitch never drift and a commanded displacement is reached exactly; the measured
+`pd_ee_delta_pose` reaches only part of each step's command.
+
+Frame `root_translation:root_aligned_body_rotation` (the only one allowed on the GPU): translation
+along the robot-base axes, rotation about base-aligned axes through the TCP, so channel 5 is yaw
+about the base's vertical axis. Scaling (normalised actions in [-1, 1]): translation 0.1 m per unit
+and step; rotation 0.1 rad per unit and step; gripper +1 open, -1 closed.
+
+Sign quirk (DESIGN.md, measured in 3.0.1): the controller scales rotations by `rot_lower` = -0.1, so
++1 on a rotation channel rotates by -0.1 rad. `YAW_SIGN` undoes it, so +1 on our dyaw channel turns
+the gripper counter-clockwise (positive yaw about +z), as a robosuite user expects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+FIVE_DOF_CONTROL_MODE = "pd_ee_5dof"
+"""The control mode name LeagueTaskEnv accepts for the 5-DoF action."""
+
+BASE_CONTROL_MODE = "pd_ee_target_delta_pose"
+"""The ManiSkill control mode the 5-DoF action is mapped onto."""
+
+ACTION_DIM = 5
+"""[dx, dy, dz, dyaw, gripper]."""
+
+POS_SCALE = 0.1
+"""Metres of TCP displacement per unit of dx/dy/dz per control step (Panda's pos_upper)."""
+
+YAW_SCALE = 0.1
+"""Radians of yaw per unit of dyaw per control step (|Panda's rot_lower|)."""
+
+YAW_SIGN = -1.0
+"""Applied to dyaw before it reaches channel 5: ManiSkill 3.0.1 rotates by -0.1 rad for +1."""
+
+GRIPPER_OPEN = 1.0
+GRIPPER_CLOSED = -1.0
+
+
+def five_dof_action_space(num_envs: int) -> tuple[spaces.Box, spaces.Box]:
+    """(batched, single) Box spaces in [-1, 1]; batched has a leading num_envs dimension."""
+    single = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+    batched = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM), np.float32)
+    return batched, single
+
+
+def five_dof_to_ee_delta_pose(action: torch.Tensor) -> torch.Tensor:
+    """Map [N, 5] (or [5]) 5-DoF actions onto [N, 7] `pd_ee_target_delta_pose` actions.
+
+    Values are clipped to [-1, 1] first, so the held roll/pitch channels stay exactly zero and the
+    rotation norm clip of the controller only ever sees the yaw channel.
+    """
+    if action.shape[-1] != ACTION_DIM:
+        raise ValueError(
+            f"5-DoF action must have {ACTION_DIM} values [dx, dy, dz, dyaw, grip], got shape "
+            f"{tuple(action.shape)}"
+        )
+    a = action.reshape(-1, ACTION_DIM).clamp(-1.0, 1.0)
+    out = torch.zeros((a.shape[0], 7), dtype=a.dtype, device=a.device)
+    out[:, :3] = a[:, :3]
+    out[:, 5] = YAW_SIGN * a[:, 3]
+    out[:, 6] = a[:, 4]
+    return out

@@ -1,0 +1,49 @@
+"""Small batched pose helpers (wxyz quaternions, leading batch dims) shared by tasks and skills."""
+
+from __future__ import annotations
+
+import torch
+
+
+def quat_apply(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors v [..., 3] by unit quaternions q [..., 4] (wxyz)."""
+    w, xyz = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.cross(xyz, v, dim=-1)
+    return v + w * t + torch.cross(xyz, t, dim=-1)
+
+
+def local_x_axis(q: torch.Tensor) -> torch.Tensor:
+    """The body x axis [..., 3] of orientations q [..., 4] (wxyz), without building matrices."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack(
+        (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)), dim=-1
+    )
+
+
+def yaw_of(q: torch.Tensor) -> torch.Tensor:
+    """Heading about +z: the angle of the body x axis projected onto the xy plane."""
+    ax = local_x_axis(q)
+    return torch.atan2(ax[..., 1], ax[..., 0])
+
+
+def yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
+    """wxyz quaternions [..., 4] of pure rotations about +z."""
+    h = 0.5 * yaw
+    zeros = torch.zeros_like(h)
+    return torch.stack((torch.cos(h), zeros, zeros, torch.sin(h)), dim=-1)
+
+
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Wrap angles to [-pi, pi)."""
+    return torch.remainder(a + torch.pi, 2.0 * torch.pi) - torch.pi
+
+
+def nearest_symmetric_yaw(
+    current: torch.Tensor, reference: torch.Tensor, period: float
+) -> torch.Tensor:
+    """The yaw equal to `reference` modulo `period` closest to `current` (grasp symmetry).
+
+    A cube can be grasped every pi/2, a peg (grasped across its width) every pi; picking the
+    closest symmetric yaw keeps wrist rotations small.
+    """
+    return reference + torch.round((current - reference) / period) * period

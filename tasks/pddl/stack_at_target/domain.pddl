@@ -1,0 +1,25 @@
+; StackAtTarget (LEAGUE, Sec. IV-A): stack two cubes on a tight target region in a given order.
+; One Place serves every support: cubes, the target region and the table are all `support`s.
+; Clear(?s) reads "?s can take one more cube": nothing rests on a cube or on the target; for the
+; table it holds while some cube is off the table (see tasks/stack_at_target.py for why).
+(define (domain stack_at_target)
+  (:requirements :strips :typing)
+  (:types support - object
+          cube target table - support)
+  (:predicates
+    (HandEmpty)
+    (Holding ?c - cube)
+    (On ?c - cube ?s - support)
+    (Clear ?s - support))
+
+  (:action Pick
+    :parameters (?c - cube ?s - support)
+    :precondition (and (HandEmpty) (On ?c ?s) (Clear ?c))
+    :effect (and (Holding ?c) (Clear ?s)
+                 (not (HandEmpty)) (not (On ?c ?s))))
+
+  (:action Place
+    :parameters (?c - cube ?s - support)
+    :precondition (and (Holding ?c) (Clear ?s))
+    :effect (and (HandEmpty) (On ?c ?s)
+                 (not (Holding ?c)) (not (Clear ?s)))))
