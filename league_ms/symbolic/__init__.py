@@ -31,3 +31,40 @@ __all__ = [
     "ground",
     "parse",
 ]
+
+# Planner entry points (appended): PDDL I/O and search, pure Python like the rest.
+from league_ms.symbolic.pddl import (
+    Domain,
+    PDDLError,
+    Problem,
+    parse_domain,
+    parse_problem,
+    read_domain,
+    read_problem,
+    write_domain,
+    write_problem,
+)
+from league_ms.symbolic.search import (
+    PlanningFailure,
+    PlanningTimeout,
+    SearchResult,
+    SearchTask,
+    plan_task,
+)
+
+__all__ += [
+    "Domain",
+    "PDDLError",
+    "PlanningFailure",
+    "PlanningTimeout",
+    "Problem",
+    "SearchResult",
+    "SearchTask",
+    "parse_domain",
+    "parse_problem",
+    "plan_task",
+    "read_domain",
+    "read_problem",
+    "write_domain",
+    "write_problem",
+]

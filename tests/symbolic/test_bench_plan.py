@@ -51,3 +51,13 @@ def test_bad_config_is_rejected():
         main(BenchPlanConfig(sizes=(2,), repeats=0))
     with pytest.raises(ValueError, match="at least one hammer"):
         stow_hammer_problem(read_domain(DOMAIN), 0)
+
+
+@pytest.mark.slow
+def test_speed_targets_of_the_issue():
+    """n=2 under 5 ms end to end; n=8 A*+h_add under 1 s; n=12 GBFS+h_ff under 0.2 s."""
+    rows = main(BenchPlanConfig(sizes=(2, 8, 12), repeats=3, time_limit=2.0))
+    by = {(r["n"], r["planner"]): r for r in rows}
+    assert all(by[2, p]["total_ms"] < 5 for p in ("astar+hmax", "astar+hadd", "gbfs+hff"))
+    assert by[8, "astar+hadd"]["total_ms"] < 1000
+    assert by[12, "gbfs+hff"]["total_ms"] < 200
