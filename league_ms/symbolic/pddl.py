@@ -360,9 +360,8 @@ class _DomainParser:
             if parent_tok is not None and parent_tok.lower != ROOT_TYPE:
                 pkey = parent_tok.lower
                 if pkey in chain or pkey == key:
-                    raise self.r.error(
-                        parent_tok, f"type {spelling[key].text!r} has a cyclic parent"
-                    )
+                    cycle = [spelling[k].text for k in (*chain, key)] + [spelling[pkey].text]
+                    raise self.r.error(parent_tok, f"cyclic type hierarchy: {' - '.join(cycle)}")
                 if pkey not in parent_of and pkey not in self.types:
                     raise self.r.error(parent_tok, f"unknown type {parent_tok.text!r}")
                 parent = build(pkey, (*chain, key))
