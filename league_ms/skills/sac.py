@@ -1,0 +1,363 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018), the skill learner of LEAGUE (paper Sec. III-B).
+
+Twin critics with clipped double-Q targets, a tanh-squashed Gaussian actor, a learned entropy
+temperature and Polyak-averaged target critics. Built for a 2-core CPU as much as for a GPU:
+
+* the critics are one `QEnsemble` (stacked weights, one batched matmul per layer);
+* critic, actor and temperature losses are summed and back-propagated once; the actor's
+  Q-values come from the critic run on *detached* weights, so the actor's gradient does not
+  leak into the critic, and the critic's targets use detached actions;
+* one fused Adam steps all parameters (three param groups for the three learning rates);
+* the target update is one `torch._foreach_lerp_` over the critic's tensors.
+
+This is the "simultaneous" SAC update (the actor is improved against the critic of the same
+step, before the critic's update is applied), as in several reference implementations.
+
+`train_sac` is the training loop, read top to bottom: act -> step -> store -> update -> report.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from league_ms.skills.networks import QEnsemble, TanhGaussianActor
+from league_ms.skills.replay_buffer import ReplayBatch, ReplayBuffer
+from league_ms.skills.training import (
+    EpisodeTracker,
+    ProgressCallback,
+    TrainingError,
+    TrainProgress,
+    TrainResult,
+    check_env,
+    config_dict,
+    load_loop_checkpoint,
+    progress_bar,
+    restore_env,
+    save_loop_checkpoint,
+)
+from league_ms.skills.vec_env import BatchedEnv, scale_action
+
+CHECKPOINT_KIND = "sac-train"
+
+
+@dataclass
+class SACConfig:
+    """SAC hyper-parameters; defaults follow the robosuite/LEAGUE setting (3x256 MLPs)."""
+
+    hidden: tuple[int, ...] = (256, 256, 256)
+    """Hidden layer sizes of the actor and of each critic."""
+    num_critics: int = 2
+    """Size of the critic ensemble; the target is the minimum over members (clipped double Q)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak factor of the target critics: target <- target + tau * (online - target)."""
+    batch_size: int = 256
+    """Minibatch size of one gradient update."""
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    init_alpha: float = 1.0
+    """Initial entropy temperature."""
+    autotune: bool = True
+    """Learn the temperature towards `target_entropy`; off keeps `init_alpha` fixed."""
+    target_entropy: float | None = None
+    """Entropy target; None means -act_dim (Haarnoja et al.)."""
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+    buffer_size: int = 1_000_000
+    """Capacity of the replay buffer `train_sac` creates when none is given."""
+    learning_starts: int = 5_000
+    """Env steps of uniform random actions before the policy acts and updates begin."""
+    train_freq: int = 1
+    """Vector-env steps between bursts of gradient updates."""
+    updates_per_step: float = 1.0
+    """Gradient updates per collected transition (update-to-data ratio), counted over all envs."""
+    seed: int = 0
+    """Seeds network init, the action noise and the env reset."""
+
+
+class SAC:
+    """The SAC learner: networks, optimiser, temperature and its own RNG on `device`."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        cfg: SACConfig | None = None,
+        device: str | torch.device = "cpu",
+        action_low: torch.Tensor | None = None,
+        action_high: torch.Tensor | None = None,
+    ) -> None:
+        self.cfg = cfg = cfg or SACConfig()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.device = torch.device(device)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed)
+            self.actor = TanhGaussianActor(
+                obs_dim, act_dim, cfg.hidden, cfg.log_std_min, cfg.log_std_max
+            ).to(self.device)
+            self.critic = QEnsemble(obs_dim, act_dim, cfg.hidden, cfg.num_critics).to(self.device)
+        self.critic_target = QEnsemble(obs_dim, act_dim, cfg.hidden, cfg.num_critics).to(
+            self.device
+        )
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.log_alpha = torch.tensor(
+            [math.log(cfg.init_alpha)], device=self.device, requires_grad=cfg.autotune
+        )
+        self.target_entropy = (
+            float(-act_dim) if cfg.target_entropy is None else float(cfg.target_entropy)
+        )
+        groups: list[dict[str, Any]] = [
+            {"params": list(self.critic.parameters()), "lr": cfg.critic_lr},
+            {"params": list(self.actor.parameters()), "lr": cfg.actor_lr},
+        ]
+        if cfg.autotune:
+            groups.append({"params": [self.log_alpha], "lr": cfg.alpha_lr})
+        fused = self.device.type in ("cpu", "cuda")
+        self.optimizer = torch.optim.Adam(groups, fused=fused)
+        self._online = list(self.critic.parameters())
+        self._target = list(self.critic_target.parameters())
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(cfg.seed)
+        self.action_low = (
+            torch.as_tensor(action_low, dtype=torch.float32, device=self.device)
+            if action_low is not None
+            else -torch.ones(act_dim, device=self.device)
+        )
+        self.action_high = (
+            torch.as_tensor(action_high, dtype=torch.float32, device=self.device)
+            if action_high is not None
+            else torch.ones(act_dim, device=self.device)
+        )
+        self.env_steps = 0
+        """Transitions collected for this learner, over all training calls."""
+        self.num_updates = 0
+        """Gradient updates done, over all training calls."""
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.detach().exp()
+
+    @torch.no_grad()
+    def policy_action(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """Action in the policy's [-1, 1] space (what the replay buffer stores)."""
+        obs = obs.to(self.device)
+        if deterministic:
+            mean, _ = self.actor(obs)
+            return torch.tanh(mean)
+        return self.actor.sample(obs, self.generator)[0]
+
+    def random_action(self, num_envs: int) -> torch.Tensor:
+        """Uniform exploration in [-1, 1], drawn from the learner's generator (reproducible)."""
+        u = torch.rand(num_envs, self.act_dim, generator=self.generator, device=self.device)
+        return 2.0 * u - 1.0
+
+    def to_env(self, action: torch.Tensor) -> torch.Tensor:
+        return scale_action(action, self.action_low, self.action_high)
+
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """Env-scale action [N, act_dim] for observations [N, obs_dim]."""
+        return self.to_env(self.policy_action(obs, deterministic))
+
+    def update(self, batch: ReplayBatch) -> dict[str, torch.Tensor]:
+        """One gradient step of critics, actor and temperature; returns detached loss tensors."""
+        cfg = self.cfg
+        obs, act, rew, next_obs, term = (
+            t.to(self.device) for t in (batch.obs, batch.action, batch.reward, batch.next_obs, batch.terminated)
+        )
+        alpha = self.alpha
+        with torch.no_grad():
+            next_act, next_logp, _ = self.actor.sample(next_obs, self.generator)
+            next_q = self.critic_target(next_obs, next_act).min(0).values - alpha * next_logp
+            target = rew + cfg.gamma * (1.0 - term) * next_q
+        q = self.critic(obs, act)  # [E, B]
+        critic_loss = 0.5 * (q - target).square().mean(1).sum()
+
+        pi_act, logp, _ = self.actor.sample(obs, self.generator)
+        q_pi = self.critic(obs, pi_act, detach_params=True).min(0).values
+        actor_loss = (alpha * logp - q_pi).mean()
+        loss = critic_loss + actor_loss
+        alpha_loss = torch.zeros((), device=self.device)
+        if cfg.autotune:
+            alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+            loss = loss + alpha_loss
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        torch._foreach_lerp_(self._target, self._online, cfg.tau)
+        self.num_updates += 1
+        return {
+            "critic_loss": critic_loss.detach(),
+            "actor_loss": actor_loss.detach(),
+            "alpha_loss": alpha_loss.detach(),
+            "alpha": alpha,
+            "entropy": -logp.detach().mean(),
+            "q": q.detach().mean(),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "action_low": self.action_low.clone(),
+            "action_high": self.action_high.clone(),
+            "env_steps": self.env_steps,
+            "num_updates": self.num_updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if (int(state["obs_dim"]), int(state["act_dim"])) != (self.obs_dim, self.act_dim):
+            raise TrainingError(
+                f"SAC state is for obs_dim={state['obs_dim']}, act_dim={state['act_dim']}; this "
+                f"learner has obs_dim={self.obs_dim}, act_dim={self.act_dim}"
+            )
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"].cpu())
+        self.action_low.copy_(state["action_low"])
+        self.action_high.copy_(state["action_high"])
+        self.env_steps = int(state["env_steps"])
+        self.num_updates = int(state["num_updates"])
+
+
+def train_sac(
+    env: BatchedEnv,
+    cfg: SACConfig | None = None,
+    total_steps: int = 100_000,
+    buffer: ReplayBuffer | None = None,
+    callback: ProgressCallback | None = None,
+    progress: bool = True,
+    agent: SAC | None = None,
+    instance: int | torch.Tensor = 0,
+    log_every: int = 1_000,
+    checkpoint_path: str | os.PathLike[str] | None = None,
+    checkpoint_every: int = 0,
+    resume_from: str | os.PathLike[str] | None = None,
+) -> TrainResult:
+    """Collect `total_steps` transitions (over all envs) from `env` and train SAC on them.
+
+    `agent` and `buffer` carry over between calls (curriculum rounds); new ones are made when
+    absent. `instance` tags the transitions with their ground instance (an int, or [N] per env;
+    `info["instance"]` from the env overrides it). With `checkpoint_path`, the learner, buffer,
+    loop state and (if it has one) the env state are saved atomically every `checkpoint_every`
+    steps and at the end; `resume_from` continues such a run exactly where it stopped, towards
+    the same target as the interrupted call (pass the same `total_steps`).
+    """
+    cfg = cfg or SACConfig()
+    if agent is None:
+        agent = SAC(env.obs_dim, env.act_dim, cfg, env.device, env.action_low, env.action_high)
+    check_env(env, agent.obs_dim, agent.act_dim, "train_sac")
+    if buffer is None:
+        buffer = ReplayBuffer(cfg.buffer_size, env.obs_dim, env.act_dim, env.device, seed=cfg.seed)
+    n = env.num_envs
+    episodes = EpisodeTracker(n, env.device)
+    start_steps, owed = agent.env_steps, 0.0
+    obs: torch.Tensor | None = None
+    if resume_from is not None:
+        state = load_loop_checkpoint(resume_from, CHECKPOINT_KIND, agent.device, config_dict(cfg))
+        agent.load_state_dict(state["agent"])
+        buffer.load_state_dict(state["buffer"])
+        episodes.load_state_dict(state["loop"]["episodes"])
+        start_steps, owed = int(state["loop"]["start_steps"]), float(state["loop"]["owed"])
+        obs = restore_env(env, state, cfg.seed + agent.env_steps)
+        if obs is None:
+            episodes.reset_running()
+    if obs is None:
+        obs = env.reset(seed=cfg.seed + agent.env_steps)
+    target_steps = start_steps + total_steps
+
+    def checkpoint() -> None:
+        if checkpoint_path is not None:
+            loop = {"start_steps": start_steps, "owed": owed, "obs": obs, "episodes": episodes.state_dict()}
+            payload = {"config": config_dict(cfg), "agent": agent.state_dict(), "buffer": buffer.state_dict(), "loop": loop}
+            save_loop_checkpoint(checkpoint_path, CHECKPOINT_KIND, payload, env)
+
+    t0, steps0, updates0 = time.perf_counter(), agent.env_steps, agent.num_updates
+    curve: list[TrainProgress] = []
+    losses: dict[str, torch.Tensor] = {}
+    next_log = agent.env_steps + log_every
+    next_ckpt = agent.env_steps + checkpoint_every if checkpoint_every > 0 else None
+    stopped = False
+    bar = progress_bar(target_steps - agent.env_steps, progress, "SAC")
+    vec_steps = 0
+    while agent.env_steps < target_steps:
+        # ALGO LOGIC: act (uniform random until learning_starts)
+        if agent.env_steps < cfg.learning_starts:
+            action = agent.random_action(n)
+        else:
+            action = agent.policy_action(obs)
+        next_obs, reward, terminated, truncated, info = env.step(agent.to_env(action))
+        # store the true s_{t+1}: final_obs differs from next_obs where the env auto-reset
+        tag = info.get("instance", instance)
+        buffer.add(obs, action, reward, info["final_obs"], terminated.float(), tag)
+        episodes.step(reward, terminated | truncated, info["success"])
+        obs = next_obs
+        agent.env_steps += n
+        vec_steps += 1
+        bar.update(n)
+
+        # ALGO LOGIC: gradient updates at the configured update-to-data ratio
+        if agent.env_steps >= cfg.learning_starts and vec_steps % cfg.train_freq == 0:
+            owed += cfg.updates_per_step * n * cfg.train_freq
+            while owed >= 1.0:
+                losses = agent.update(buffer.sample(cfg.batch_size, agent.device))
+                owed -= 1.0
+
+        if agent.env_steps >= next_log or agent.env_steps >= target_steps:
+            next_log = agent.env_steps + log_every
+            report = _progress(agent, episodes, t0, steps0, updates0, losses)
+            curve.append(report)
+            bar.set_postfix(ret=f"{report.return_mean:.2f}", succ=f"{report.success_rate:.2f}")
+            if callback is not None and callback(report):
+                stopped = True
+                break
+        if next_ckpt is not None and agent.env_steps >= next_ckpt:
+            next_ckpt = agent.env_steps + checkpoint_every
+            checkpoint()
+    bar.close()
+    checkpoint()
+    final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, losses)
+    return TrainResult(final=final, curve=curve, stopped_early=stopped)
+
+
+def _progress(
+    agent: SAC,
+    episodes: EpisodeTracker,
+    t0: float,
+    steps0: int,
+    updates0: int,
+    losses: dict[str, torch.Tensor],
+) -> TrainProgress:
+    count, ret, succ = episodes.report()
+    dt = max(time.perf_counter() - t0, 1e-9)
+    return TrainProgress(
+        algorithm="sac",
+        env_steps=agent.env_steps,
+        updates=agent.num_updates,
+        episodes=count,
+        return_mean=ret,
+        success_rate=succ,
+        elapsed_s=dt,
+        env_steps_per_s=(agent.env_steps - steps0) / dt,
+        updates_per_s=(agent.num_updates - updates0) / dt,
+        losses={k: float(v) for k, v in losses.items()},
+    )

@@ -1,0 +1,163 @@
+"""Pieces shared by the SAC and PPO training loops: episode statistics, progress, resume files.
+
+Episode statistics accumulate on the env's device without a host sync per step (sums and counts
+of the episodes finished since the last report), so a GPU run with thousands of envs pays one
+`.item()` per log interval, not per step.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from league_ms.skills.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from league_ms.skills.vec_env import BatchedEnv, StatefulEnv
+
+
+class TrainingError(RuntimeError):
+    """A training call was set up inconsistently (env vs learner sizes, resume file vs config)."""
+
+
+@dataclass
+class TrainProgress:
+    """One report of a training loop, passed to the callback and kept in the learning curve."""
+
+    algorithm: str
+    env_steps: int
+    """Transitions collected so far by this learner (summed over envs, across calls)."""
+    updates: int
+    """Gradient updates so far (SAC: critic+actor steps; PPO: minibatch steps)."""
+    episodes: int
+    """Episodes finished so far in training."""
+    return_mean: float
+    """Mean undiscounted return of the episodes finished since the previous report (nan if none)."""
+    success_rate: float
+    """Fraction of those episodes that ended with info['success'] (nan if none)."""
+    elapsed_s: float
+    """Wall time of this call so far."""
+    env_steps_per_s: float
+    updates_per_s: float
+    losses: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class TrainResult:
+    final: TrainProgress
+    curve: list[TrainProgress]
+    stopped_early: bool
+    """True when the callback asked to stop before `total_steps`."""
+
+
+# Called after each report; returning True stops training (e.g. a success threshold was hit).
+ProgressCallback = Callable[[TrainProgress], bool | None]
+
+
+class EpisodeTracker:
+    """Running returns per env plus sync-free sums over the episodes finished since `report()`."""
+
+    def __init__(self, num_envs: int, device: torch.device) -> None:
+        self.device = device
+        self.running = torch.zeros(num_envs, device=device)
+        self.ret_sum = torch.zeros((), device=device)
+        self.success_sum = torch.zeros((), device=device)
+        self.count = torch.zeros((), device=device)
+        self.total = torch.zeros((), dtype=torch.long, device=device)
+        self._last = (math.nan, math.nan)
+
+    def step(self, reward: torch.Tensor, done: torch.Tensor, success: torch.Tensor) -> None:
+        self.running += reward
+        d = done.to(self.running.dtype)
+        self.ret_sum += (self.running * d).sum()
+        self.success_sum += (success.to(d.dtype) * d).sum()
+        self.count += d.sum()
+        self.total += done.sum()
+        self.running *= 1.0 - d
+
+    def reset_running(self) -> None:
+        self.running.zero_()
+
+    def report(self) -> tuple[int, float, float]:
+        """(episodes so far, mean return, success rate) since the last report; one host sync."""
+        count, ret, succ, total = (t.item() for t in (self.count, self.ret_sum, self.success_sum, self.total))
+        if count > 0:
+            self._last = (ret / count, succ / count)
+        for t in (self.count, self.ret_sum, self.success_sum):
+            t.zero_()
+        return int(total), *self._last
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "running": self.running.clone(),
+            "ret_sum": self.ret_sum.clone(),
+            "success_sum": self.success_sum.clone(),
+            "count": self.count.clone(),
+            "total": self.total.clone(),
+            "last": list(self._last),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for key in ("running", "ret_sum", "success_sum", "count", "total"):
+            getattr(self, key).copy_(state[key])
+        self._last = (float(state["last"][0]), float(state["last"][1]))
+
+
+def check_env(env: BatchedEnv, obs_dim: int, act_dim: int, who: str) -> None:
+    if env.obs_dim != obs_dim or env.act_dim != act_dim:
+        raise TrainingError(
+            f"{who}: env has obs_dim={env.obs_dim}, act_dim={env.act_dim}; learner expects "
+            f"obs_dim={obs_dim}, act_dim={act_dim}"
+        )
+
+
+def save_loop_checkpoint(
+    path: str | os.PathLike[str], kind: str, payload: dict[str, Any], env: BatchedEnv
+) -> Path:
+    """Learner state + loop state (+ the env's state when it has one) in one atomic file."""
+    if isinstance(env, StatefulEnv):
+        payload = {**payload, "env": env.state_dict()}
+    return save_checkpoint(path, payload, kind)
+
+
+def load_loop_checkpoint(
+    path: str | os.PathLike[str], kind: str, device: torch.device, config: dict[str, Any]
+) -> dict[str, Any]:
+    """Load a loop checkpoint and refuse one written with a different algorithm config."""
+    state = load_checkpoint(path, kind=kind, map_location=device)
+    saved = state.get("config", {})
+    diff = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
+    if diff:
+        detail = ", ".join(f"{k}: saved {saved.get(k)!r} vs now {config.get(k)!r}" for k in diff)
+        raise CheckpointError(path, f"was written with a different config ({detail})")
+    return state
+
+
+def restore_env(env: BatchedEnv, state: dict[str, Any], seed: int) -> torch.Tensor | None:
+    """Put the env back where the checkpoint left it; None when it has to be reset instead.
+
+    Envs without `state_dict` (worker processes, simulators) restart their episodes from a
+    reset seeded by the step count, so the resumed run is reproducible but not bit-identical.
+    """
+    if "env" in state and isinstance(env, StatefulEnv):
+        env.load_state_dict(state["env"])
+        return state["loop"]["obs"].to(env.device)
+    env.reset(seed=seed)
+    return None
+
+
+def config_dict(cfg: Any) -> dict[str, Any]:
+    """A dataclass config as JSON/pickle-safe plain values (tuples become lists)."""
+    from dataclasses import asdict
+
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()}
+
+
+def progress_bar(total: int, enabled: bool, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=desc, unit="step", dynamic_ncols=True)

@@ -1,0 +1,164 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from league_ms.skills.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from league_ms.skills.evaluate import evaluate_policy
+from league_ms.skills.replay_buffer import ReplayBuffer
+from league_ms.skills.sac import SAC, SACConfig, train_sac
+from league_ms.skills.toy_envs import PointReach, PointReachConfig
+from league_ms.skills.training import TrainingError
+
+# Small, fast setting: solves PointReach-2D in ~3k updates (a few seconds on one core).
+FAST = SACConfig(
+    hidden=(64, 64),
+    gamma=0.8,
+    actor_lr=1e-3,
+    critic_lr=1e-3,
+    alpha_lr=1e-3,
+    init_alpha=0.05,
+    learning_starts=1_000,
+    updates_per_step=0.25,
+    buffer_size=50_000,
+)
+
+
+def _env(num_envs: int = 16, seed: int = 0) -> PointReach:
+    return PointReach(PointReachConfig(num_envs=num_envs, horizon=30), seed=seed)
+
+
+def _fill(buf: ReplayBuffer, n: int = 512, seed: int = 0) -> None:
+    g = torch.Generator().manual_seed(seed)
+    buf.add(
+        torch.randn(n, buf.obs_dim, generator=g),
+        torch.rand(n, buf.act_dim, generator=g) * 2 - 1,
+        torch.rand(n, generator=g),
+        torch.randn(n, buf.obs_dim, generator=g),
+        (torch.rand(n, generator=g) < 0.1).float(),
+    )
+
+
+def test_sac_solves_point_reach_within_budget() -> None:
+    """Fixed budget: 16k env steps, 3752 gradient updates; judged by deterministic rollouts."""
+    env = _env()
+    agent = SAC(env.obs_dim, env.act_dim, FAST)
+    result = train_sac(env, FAST, total_steps=16_000, agent=agent, progress=False, log_every=4_000)
+    # updates begin with the vector step that reaches learning_starts (63 * 16 = 1008 steps)
+    assert result.final.updates == agent.num_updates == 0.25 * (16_000 - 1_008 + 16)
+    assert [p.env_steps for p in result.curve] == [4_000, 8_000, 12_000, 16_000]
+    evaluation = evaluate_policy(
+        _env(num_envs=50, seed=123), lambda o: agent.act(o, deterministic=True), 100, seed=7
+    )
+    assert evaluation.episodes == 100
+    assert evaluation.success_rate >= 0.9, (evaluation, result.curve)
+    assert result.final.success_rate >= 0.6  # stochastic training episodes, last interval
+
+
+def test_update_moves_targets_by_polyak_and_learns_temperature() -> None:
+    agent = SAC(4, 2, SACConfig(hidden=(32, 32), tau=0.1))
+    buf = ReplayBuffer(1000, 4, 2)
+    _fill(buf)
+    online_before = [p.detach().clone() for p in agent.critic.parameters()]
+    target_before = [p.detach().clone() for p in agent.critic_target.parameters()]
+    alpha_before = float(agent.alpha)
+    metrics = agent.update(buf.sample(64))
+    assert set(metrics) >= {"critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy"}
+    for t0, o1, t1 in zip(target_before, agent.critic.parameters(), agent.critic_target.parameters(), strict=True):
+        torch.testing.assert_close(t1, 0.9 * t0 + 0.1 * o1.detach())
+    assert any(not torch.equal(a, b) for a, b in zip(online_before, agent.critic.parameters(), strict=True))
+    assert float(agent.alpha) != alpha_before
+    assert agent.num_updates == 1
+
+
+def test_actor_loss_does_not_write_critic_gradients() -> None:
+    """The fused update must give the critic exactly the gradient of its own TD loss."""
+    cfg = SACConfig(hidden=(32,), autotune=False)
+    agent = SAC(4, 2, cfg)
+    buf = ReplayBuffer(1000, 4, 2)
+    _fill(buf)
+    batch = buf.sample(64)
+    gen_state = agent.generator.get_state()
+    with torch.no_grad():
+        na, nlogp, _ = agent.actor.sample(batch.next_obs, agent.generator)
+        nq = agent.critic_target(batch.next_obs, na).min(0).values - agent.alpha * nlogp
+        target = batch.reward + cfg.gamma * (1 - batch.terminated) * nq
+    q = agent.critic(batch.obs, batch.action)
+    expected = torch.autograd.grad(0.5 * (q - target).square().mean(1).sum(), list(agent.critic.parameters()))
+    agent.generator.set_state(gen_state)
+    grads: list[torch.Tensor] = []
+    original_step = agent.optimizer.step
+
+    def capture_step(*args, **kwargs):
+        grads.extend(p.grad.clone() for p in agent.critic.parameters())
+        return original_step(*args, **kwargs)
+
+    agent.optimizer.step = capture_step  # type: ignore[method-assign]
+    agent.update(batch)
+    for g, e in zip(grads, expected, strict=True):
+        torch.testing.assert_close(g, e)
+
+
+def test_checkpoint_round_trip_restores_actions_and_updates(tmp_path: Path) -> None:
+    env = _env(num_envs=4)
+    agent = SAC(env.obs_dim, env.act_dim, FAST)
+    buf = ReplayBuffer(5_000, env.obs_dim, env.act_dim)
+    cfg = SACConfig(**{**FAST.__dict__, "learning_starts": 200})
+    train_sac(env, cfg, total_steps=600, agent=agent, buffer=buf, progress=False)
+    save_checkpoint(tmp_path / "sac.ckpt", {"agent": agent.state_dict(), "buffer": buf.state_dict()}, "sac")
+
+    state = load_checkpoint(tmp_path / "sac.ckpt", kind="sac")
+    clone = SAC(env.obs_dim, env.act_dim, SACConfig(**{**cfg.__dict__, "seed": 99}))
+    clone.load_state_dict(state["agent"])
+    buf2 = ReplayBuffer(5_000, env.obs_dim, env.act_dim)
+    buf2.load_state_dict(state["buffer"])
+    obs = torch.rand(8, env.obs_dim) * 2 - 1
+    assert torch.equal(agent.act(obs, deterministic=True), clone.act(obs, deterministic=True))
+    assert torch.equal(agent.act(obs), clone.act(obs))  # same generator state -> same noise
+    assert torch.equal(agent.act(obs), clone.act(obs))
+    m1, m2 = agent.update(buf.sample(64)), clone.update(buf2.sample(64))
+    assert all(torch.equal(m1[k], m2[k]) for k in m1)
+    for p, q in zip(agent.actor.parameters(), clone.actor.parameters(), strict=True):
+        assert torch.equal(p, q)
+    assert (clone.env_steps, clone.num_updates) == (agent.env_steps, agent.num_updates)
+
+
+def test_resumed_training_matches_an_uninterrupted_run(tmp_path: Path) -> None:
+    cfg = SACConfig(**{**FAST.__dict__, "learning_starts": 300, "hidden": (32, 32)})
+    whole = SAC(4, 2, cfg)
+    whole_buf = ReplayBuffer(cfg.buffer_size, 4, 2)
+    train_sac(_env(4), cfg, 1_200, agent=whole, buffer=whole_buf, progress=False)
+
+    ckpt = tmp_path / "run.ckpt"
+    first = SAC(4, 2, cfg)
+    train_sac(_env(4), cfg, 1_200, agent=first, progress=False, checkpoint_path=ckpt,
+              callback=lambda p: p.env_steps >= 600, log_every=600)
+    assert first.env_steps == 600
+    resumed = SAC(4, 2, cfg)
+    resumed_buf = ReplayBuffer(cfg.buffer_size, 4, 2)
+    train_sac(_env(4, seed=555), cfg, 1_200, agent=resumed, buffer=resumed_buf,
+              progress=False, resume_from=ckpt)
+    assert (resumed.env_steps, resumed.num_updates) == (whole.env_steps, whole.num_updates)
+    for a, b in zip(whole.actor.parameters(), resumed.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(whole.critic_target.parameters(), resumed.critic_target.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert torch.equal(whole_buf.obs, resumed_buf.obs)
+    obs = torch.rand(3, 4)
+    assert torch.equal(whole.act(obs), resumed.act(obs))
+
+
+def test_resume_with_another_config_is_refused(tmp_path: Path) -> None:
+    cfg = SACConfig(**{**FAST.__dict__, "learning_starts": 100, "hidden": (16,)})
+    ckpt = tmp_path / "run.ckpt"
+    train_sac(_env(4), cfg, 200, progress=False, checkpoint_path=ckpt)
+    other = SACConfig(**{**cfg.__dict__, "gamma": 0.5})
+    with pytest.raises(CheckpointError, match=r"run\.ckpt.*gamma: saved 0.8 vs now 0.5"):
+        train_sac(_env(4), other, 200, progress=False, resume_from=ckpt)
+
+
+def test_env_and_learner_sizes_must_agree() -> None:
+    with pytest.raises(TrainingError, match="env has obs_dim=4, act_dim=2; learner expects obs_dim=5"):
+        train_sac(_env(2), FAST, 10, agent=SAC(5, 2, FAST), progress=False)
