@@ -204,6 +204,15 @@ class GroundAtom:
         return (self.predicate.name, self.objects) < (other.predicate.name, other.objects)
 
 
+def _as_lifted(atom: LiftedAtom | GroundAtom) -> LiftedAtom:
+    """Operators hold lifted atoms; a nullary `HandEmpty()` is built as a GroundAtom, so lift it."""
+    if isinstance(atom, LiftedAtom):
+        return atom
+    if isinstance(atom, GroundAtom) and not atom.objects:
+        return LiftedAtom(atom.predicate, ())
+    raise SymbolicError(f"operator atoms must be lifted (over variables), got {atom}")
+
+
 @dataclass(frozen=True)
 class LiftedOperator:
     """A lifted skill operator <PAR, PRE, EFF+, EFF->; every variable used must be in PAR."""
@@ -218,7 +227,7 @@ class LiftedOperator:
         _check_name("operator", self.name)
         object.__setattr__(self, "parameters", tuple(self.parameters))
         for attr in ("preconditions", "add_effects", "delete_effects"):
-            object.__setattr__(self, attr, frozenset(getattr(self, attr)))
+            object.__setattr__(self, attr, frozenset(map(_as_lifted, getattr(self, attr))))
         names = [v.name for v in self.parameters]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:

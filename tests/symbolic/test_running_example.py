@@ -199,3 +199,25 @@ def test_grounding_respects_subtypes_and_distinct_bindings():
         "Swap(wrench, hammer1)",
     ]
     assert Held(hammer) in ops[0].add_effects
+
+
+def test_nullary_atoms_are_lifted_and_ground_atoms_are_refused() -> None:
+    from league_ms.symbolic import (
+        GroundAtom,
+        LiftedAtom,
+        LiftedOperator,
+        Object,
+        Predicate,
+        SymbolicError,
+        Type,
+        Variable,
+    )
+
+    peg = Type("peg")
+    hand_empty = Predicate("HandEmpty", ())
+    holding = Predicate("Holding", (peg,))
+    x = Variable("?x", peg)
+    op = LiftedOperator("Pick", (x,), {hand_empty()}, {holding(x)}, {hand_empty()})
+    assert op.preconditions == frozenset({LiftedAtom(hand_empty, ())})
+    with pytest.raises(SymbolicError, match="must be lifted"):
+        LiftedOperator("Bad", (x,), {GroundAtom(holding, (Object("p1", peg),))}, set(), set())
