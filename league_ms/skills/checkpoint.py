@@ -127,12 +127,16 @@ def save_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any], ki
 def _split(path: Path, raw: bytes) -> tuple[CheckpointHeader, bytes]:
     if not raw.startswith(MAGIC):
         if MAGIC.startswith(raw):
-            raise CheckpointTruncatedError(path, f"file ends after {len(raw)} bytes, inside the magic")
+            raise CheckpointTruncatedError(
+                path, f"file ends after {len(raw)} bytes, inside the magic"
+            )
         raise NotACheckpointError(path, "not a league_ms checkpoint (missing LEAGUE_MS_CKPT magic)")
     end = raw.find(b"\n", len(MAGIC), len(MAGIC) + _MAX_HEADER_BYTES)
     if end < 0:
         if len(raw) < len(MAGIC) + _MAX_HEADER_BYTES:
-            raise CheckpointTruncatedError(path, f"file ends after {len(raw)} bytes, inside the header")
+            raise CheckpointTruncatedError(
+                path, f"file ends after {len(raw)} bytes, inside the header"
+            )
         raise CheckpointCorruptError(path, "header line is longer than 64 KiB")
     try:
         fields = json.loads(raw[len(MAGIC) : end].decode("utf-8"))
@@ -148,7 +152,7 @@ def _split(path: Path, raw: bytes) -> tuple[CheckpointHeader, bytes]:
     if header.format_version != FORMAT_VERSION:
         raise CheckpointVersionError(
             path,
-            f"format version {header.format_version}, this league_ms reads version {FORMAT_VERSION}",
+            f"format version {header.format_version}; this league_ms reads {FORMAT_VERSION}",
         )
     body = raw[end + 1 :]
     if len(body) < header.payload_bytes:
@@ -162,7 +166,8 @@ def _split(path: Path, raw: bytes) -> tuple[CheckpointHeader, bytes]:
     digest = hashlib.sha256(body).hexdigest()
     if digest != header.sha256:
         raise CheckpointCorruptError(
-            path, f"payload checksum mismatch (sha256 {digest[:12]}..., header {header.sha256[:12]}...)"
+            path,
+            f"payload checksum mismatch (sha256 {digest[:12]}..., header {header.sha256[:12]}...)",
         )
     return header, body
 

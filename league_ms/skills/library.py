@@ -240,8 +240,12 @@ class SkillLibrary:
         try:
             cfg = cfg_cls(**cfg_fields)
         except TypeError as e:
-            raise SkillLibraryError(f"skill {m.operator}: config does not fit {cfg_cls.__name__} ({e})") from e
+            raise SkillLibraryError(
+                f"skill {m.operator}: config does not fit {cfg_cls.__name__} ({e})"
+            ) from e
         learner = learner_cls(m.observation.dim, m.act_dim, cfg, device)
-        state = load_checkpoint(self._dir(m.operator) / m.weights, WEIGHTS_KIND, map_location=device)
+        state = load_checkpoint(
+            self._dir(m.operator) / m.weights, WEIGHTS_KIND, map_location=device
+        )
         learner.load_state_dict(state["learner"])
         return LoadedSkill(m, learner)

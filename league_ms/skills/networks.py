@@ -10,6 +10,7 @@ allows SAC to do its critic, actor and temperature losses in one backward pass.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -45,25 +46,29 @@ class EnsembleLinear(nn.Module):
     def __init__(self, num_members: int, in_dim: int, out_dim: int) -> None:
         super().__init__()
         bound = 1.0 / math.sqrt(in_dim)
-        self.weight = nn.Parameter(torch.empty(num_members, in_dim, out_dim).uniform_(-bound, bound))
+        self.weight = nn.Parameter(
+            torch.empty(num_members, in_dim, out_dim).uniform_(-bound, bound)
+        )
         self.bias = nn.Parameter(torch.empty(num_members, 1, out_dim).uniform_(-bound, bound))
 
     def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
-        w, b = (self.weight.detach(), self.bias.detach()) if detach_params else (self.weight, self.bias)
+        w, b = (
+            (self.weight.detach(), self.bias.detach())
+            if detach_params
+            else (self.weight, self.bias)
+        )
         return torch.baddbmm(b, x, w)
 
 
 class EnsembleMLP(nn.Module):
     """E MLPs with identical shapes evaluated together; input [B, in] (shared) or [E, B, in]."""
 
-    def __init__(
-        self, num_members: int, in_dim: int, out_dim: int, hidden: Sequence[int]
-    ) -> None:
+    def __init__(self, num_members: int, in_dim: int, out_dim: int, hidden: Sequence[int]) -> None:
         super().__init__()
         self.num_members = num_members
         dims = [in_dim, *hidden, out_dim]
         self.layers = nn.ModuleList(
-            EnsembleLinear(num_members, a, b) for a, b in zip(dims[:-1], dims[1:], strict=True)
+            EnsembleLinear(num_members, a, b) for a, b in itertools.pairwise(dims)
         )
 
     def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
@@ -151,9 +156,7 @@ class DiagGaussianActor(nn.Module):
         return mean, self.log_std.expand_as(mean)
 
     @staticmethod
-    def log_prob(
-        mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor
-    ) -> torch.Tensor:
+    def log_prob(mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         z = (action - mean) * torch.exp(-log_std)
         return (-0.5 * z.square() - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
 

@@ -237,8 +237,13 @@ class PPO:
         value = self.value(flat_obs).reshape(T, N)
         next_value = self.value(rollout.next_obs.reshape(T * N, -1)).reshape(T, N)
         adv, ret = compute_gae(
-            rollout.reward * cfg.reward_scale, value, next_value, rollout.terminated,
-            rollout.done, cfg.gamma, cfg.gae_lambda,
+            rollout.reward * cfg.reward_scale,
+            value,
+            next_value,
+            rollout.terminated,
+            rollout.done,
+            cfg.gamma,
+            cfg.gae_lambda,
         )
         rows = PPOBatch(
             flat_obs,
@@ -362,7 +367,9 @@ def train_ppo(
         agent.env_steps += n * T
         bar.update(n * T)
         # ALGO LOGIC: GAE + clipped-objective epochs
-        metrics = agent.learn(Rollout(buf_obs, buf_act, buf_logp, buf_rew, buf_next, buf_term, buf_done))
+        metrics = agent.learn(
+            Rollout(buf_obs, buf_act, buf_logp, buf_rew, buf_next, buf_term, buf_done)
+        )
 
         report = _progress(agent, episodes, t0, steps0, updates0, metrics)
         curve.append(report)

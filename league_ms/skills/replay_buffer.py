@@ -189,7 +189,7 @@ class OperatorBuffers:
     def get(
         self, operator: LiftedOperator | GroundOperator | str, obs_dim: int, act_dim: int
     ) -> ReplayBuffer:
-        """The buffer of `operator`'s lifted operator; Pick(peg1) and Pick(peg2) get the same one."""
+        """The buffer of `operator`'s lifted operator: Pick(peg1) and Pick(peg2) share one."""
         key = operator_key(operator)
         buf = self._buffers.get(key)
         if buf is None:
@@ -212,8 +212,6 @@ class OperatorBuffers:
         for key, sub in state.items():
             buf = self.get(key, int(sub["obs_dim"]), int(sub["act_dim"]))
             if buf.capacity != int(sub["capacity"]):
-                buf = ReplayBuffer(
-                    int(sub["capacity"]), buf.obs_dim, buf.act_dim, self.device, key
-                )
+                buf = ReplayBuffer(int(sub["capacity"]), buf.obs_dim, buf.act_dim, self.device, key)
                 self._buffers[key] = buf
             buf.load_state_dict(sub)

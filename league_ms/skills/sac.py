@@ -171,7 +171,8 @@ class SAC:
         """One gradient step of critics, actor and temperature; returns detached loss tensors."""
         cfg = self.cfg
         obs, act, rew, next_obs, term = (
-            t.to(self.device) for t in (batch.obs, batch.action, batch.reward, batch.next_obs, batch.terminated)
+            t.to(self.device)
+            for t in (batch.obs, batch.action, batch.reward, batch.next_obs, batch.terminated)
         )
         alpha = self.alpha
         with torch.no_grad():
@@ -287,8 +288,18 @@ def train_sac(
 
     def checkpoint() -> None:
         if checkpoint_path is not None:
-            loop = {"start_steps": start_steps, "owed": owed, "obs": obs, "episodes": episodes.state_dict()}
-            payload = {"config": config_dict(cfg), "agent": agent.state_dict(), "buffer": buffer.state_dict(), "loop": loop}
+            loop = {
+                "start_steps": start_steps,
+                "owed": owed,
+                "obs": obs,
+                "episodes": episodes.state_dict(),
+            }
+            payload = {
+                "config": config_dict(cfg),
+                "agent": agent.state_dict(),
+                "buffer": buffer.state_dict(),
+                "loop": loop,
+            }
             save_loop_checkpoint(checkpoint_path, CHECKPOINT_KIND, payload, env)
 
     t0, steps0, updates0 = time.perf_counter(), agent.env_steps, agent.num_updates

@@ -15,7 +15,7 @@ AsyncVectorEnv adapter exactly the way SkillEnv workers are used on CPU.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -123,7 +123,9 @@ class PointReach:
             obs = self._obs()
         else:
             obs = final_obs
-        return StepResult(obs, reward, terminated, truncated, {"final_obs": final_obs, "success": success})
+        return StepResult(
+            obs, reward, terminated, truncated, {"final_obs": final_obs, "success": success}
+        )
 
     def close(self) -> None:
         pass
@@ -150,14 +152,16 @@ class PointReach:
 
 
 class PointReachGym(gym.Env):
-    """One PointReach as a numpy `gymnasium.Env` (no internal auto-reset; the vector env does it)."""
+    """One PointReach as a numpy `gymnasium.Env` (the vector env, not the toy, auto-resets)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, cfg: PointReachConfig | None = None) -> None:
         base = cfg or PointReachConfig()
         self.inner = PointReach(
-            PointReachConfig(**{**base.__dict__, "num_envs": 1, "autoreset": False, "device": "cpu"})
+            PointReachConfig(
+                **{**base.__dict__, "num_envs": 1, "autoreset": False, "device": "cpu"}
+            )
         )
         d = self.inner.obs_dim
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)

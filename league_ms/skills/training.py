@@ -84,7 +84,9 @@ class EpisodeTracker:
 
     def report(self) -> tuple[int, float, float]:
         """(episodes so far, mean return, success rate) since the last report; one host sync."""
-        count, ret, succ, total = (t.item() for t in (self.count, self.ret_sum, self.success_sum, self.total))
+        count, ret, succ, total = (
+            t.item() for t in (self.count, self.ret_sum, self.success_sum, self.total)
+        )
         if count > 0:
             self._last = (ret / count, succ / count)
         for t in (self.count, self.ret_sum, self.success_sum):

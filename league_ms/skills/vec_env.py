@@ -210,13 +210,17 @@ class ManiSkillVectorAdapter:
         reward = torch.as_tensor(rew, device=self.device, dtype=torch.float32).reshape(
             self.num_envs
         )
-        return StepResult(obs, reward, term, trunc, {"final_obs": final_obs, "success": success, "raw": info})
+        return StepResult(
+            obs, reward, term, trunc, {"final_obs": final_obs, "success": success, "raw": info}
+        )
 
     def close(self) -> None:
         self.env.close()
 
 
-def make_maniskill_vector_env(env_id: str, num_envs: int, **env_kwargs: Any) -> ManiSkillVectorAdapter:
+def make_maniskill_vector_env(
+    env_id: str, num_envs: int, **env_kwargs: Any
+) -> ManiSkillVectorAdapter:
     """`gym.make(env_id, num_envs=...)` -> `ManiSkillVectorEnv` -> adapter (GPU batching)."""
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks)

@@ -74,7 +74,9 @@ def test_corrupt_header_and_foreign_files_are_refused(tmp_path: Path) -> None:
 
 def test_wrong_kind_and_version_are_refused(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path / "b.ckpt", _payload(), kind="replay-buffer")
-    with pytest.raises(CheckpointVersionError, match="'replay-buffer' payload, expected 'sac-train'"):
+    with pytest.raises(
+        CheckpointVersionError, match="'replay-buffer' payload, expected 'sac-train'"
+    ):
         load_checkpoint(path, kind="sac-train")
     raw = path.read_bytes().replace(b'"format_version": 1', b'"format_version": 9', 1)
     path.write_bytes(raw)

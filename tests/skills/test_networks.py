@@ -54,7 +54,9 @@ def test_tanh_gaussian_log_prob_matches_torch_distributions() -> None:
     # recover the pre-squash sample for a stable reference log-prob
     gen = torch.Generator().manual_seed(5)
     u = mean + log_std.exp() * torch.randn(mean.shape, generator=gen)
-    ref = dist.base_dist.log_prob(u) - dist.transforms[0].log_abs_det_jacobian(u, torch.tanh(u)).sum(-1)
+    ref = dist.base_dist.log_prob(u) - dist.transforms[0].log_abs_det_jacobian(
+        u, torch.tanh(u)
+    ).sum(-1)
     torch.testing.assert_close(logp, ref, atol=1e-4, rtol=1e-4)
 
 

@@ -63,8 +63,10 @@ def test_sample_draws_consistent_rows_on_the_requested_device() -> None:
 
 def test_shape_mismatch_and_empty_sample_are_refused() -> None:
     buf = ReplayBuffer(10, 3, 2, operator="Pick(?object - peg)")
-    obs, act, rew, nxt, term = _rows(0, 4)
-    with pytest.raises(ReplayBufferError, match=r"Pick\(\?object - peg\).*action has shape \(4, 3\)"):
+    obs, _, rew, nxt, term = _rows(0, 4)
+    with pytest.raises(
+        ReplayBufferError, match=r"Pick\(\?object - peg\).*action has shape \(4, 3\)"
+    ):
         buf.add(obs, obs, rew, nxt, term)
     with pytest.raises(ReplayBufferError, match="empty"):
         buf.sample(8)

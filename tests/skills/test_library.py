@@ -1,0 +1,131 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+import league_ms
+from league_ms.skills.checkpoint import CheckpointCorruptError
+from league_ms.skills.layout import LayoutError, ObservationLayout
+from league_ms.skills.library import (
+    ObservationLayoutMismatchError,
+    SkillLibrary,
+    SkillLibraryError,
+    SkillNotFoundError,
+)
+from league_ms.skills.ppo import PPO, PPOConfig, train_ppo
+from league_ms.skills.sac import SAC, SACConfig, train_sac
+from league_ms.skills.toy_envs import PointReach, PointReachConfig
+from league_ms.symbolic.structs import LiftedAtom, LiftedOperator, Predicate, Type, Variable
+
+PEG = Type("peg")
+X = Variable("?object", PEG)
+HOLDING = Predicate("Holding", (PEG,))
+HANDEMPTY = LiftedAtom(Predicate("HandEmpty", ()), ())
+PICK = LiftedOperator("Pick", (X,), {HANDEMPTY}, {LiftedAtom(HOLDING, (X,))}, {HANDEMPTY})
+LAYOUT = ObservationLayout.of([("robot.tcp_pos", 2), ("?object.pos", 2)])
+
+
+def _trained_sac() -> SAC:
+    env = PointReach(PointReachConfig(num_envs=4), seed=0)
+    cfg = SACConfig(hidden=(32, 32), learning_starts=100, buffer_size=2_000)
+    agent = SAC(env.obs_dim, env.act_dim, cfg)
+    train_sac(env, cfg, 120, agent=agent, progress=False)
+    return agent
+
+
+def test_sac_skill_round_trip(tmp_path: Path) -> None:
+    lib = SkillLibrary(tmp_path / "skills")
+    agent = _trained_sac()
+    path = lib.save(PICK, agent, LAYOUT, task="StackAtTarget")
+    manifest = json.loads(path.read_text())
+    assert manifest["operator"] == "Pick" and manifest["parameters"] == [["?object", "peg"]]
+    assert manifest["algorithm"] == "sac" and manifest["training_steps"] == 120
+    assert manifest["task"] == "StackAtTarget"
+    assert manifest["league_ms_version"] == league_ms.__version__
+    assert manifest["observation"] == [
+        {"name": "robot.tcp_pos", "size": 2},
+        {"name": "?object.pos", "size": 2},
+    ]
+    assert manifest["config"]["hidden"] == [32, 32]
+    assert lib.names() == ["Pick"] and PICK in lib and "Place" not in lib
+
+    skill = lib.load(PICK, LAYOUT, act_dim=2)
+    obs = torch.rand(10, 4) * 2 - 1
+    assert torch.equal(skill.act(obs), agent.act(obs, deterministic=True))
+    assert skill.learner.cfg.hidden == (32, 32) and skill.learner.env_steps == 120
+    assert skill.manifest.task == "StackAtTarget"
+
+
+def test_ppo_skill_round_trip(tmp_path: Path) -> None:
+    cfg = PPOConfig(hidden=(16,), num_steps=10, num_minibatches=2, normalize_obs=True)
+    agent = PPO(4, 2, cfg)
+    train_ppo(
+        PointReach(PointReachConfig(num_envs=4), seed=1), cfg, 80, agent=agent, progress=False
+    )
+    lib = SkillLibrary(tmp_path)
+    lib.save("Pick", agent, LAYOUT, task="StowHammer", parameters=[("?object", "peg")])
+    skill = lib.load("Pick", LAYOUT)
+    obs = torch.rand(5, 4)
+    assert skill.manifest.algorithm == "ppo"
+    assert torch.equal(skill.act(obs), agent.act(obs, deterministic=True))
+
+
+def test_mismatched_observation_layout_is_refused_naming_the_segment(tmp_path: Path) -> None:
+    lib = SkillLibrary(tmp_path)
+    lib.save(PICK, _trained_sac(), LAYOUT, task="StowHammer")
+    other = ObservationLayout.of([("robot.tcp_pos", 2), ("?object.quat", 2)])
+    with pytest.raises(
+        ObservationLayoutMismatchError,
+        match=r"Pick \(trained in StowHammer\).*segment 1 is \?object\.pos\[2\] in the library "
+        r"but \?object\.quat\[2\] in the target",
+    ):
+        lib.load(PICK, other)
+    longer = ObservationLayout.of(
+        [*((s.name, s.size) for s in LAYOUT.segments), ("?object.vel", 3)]
+    )
+    with pytest.raises(
+        ObservationLayoutMismatchError, match=r"extra segment\(s\) \?object\.vel\[3\] in the target"
+    ):
+        lib.load(PICK, longer)
+
+
+def test_signature_act_dim_and_missing_skills_are_refused(tmp_path: Path) -> None:
+    lib = SkillLibrary(tmp_path)
+    lib.save(PICK, _trained_sac(), LAYOUT, task="StowHammer")
+    hammer = Type("hammer")
+    pick_hammer = LiftedOperator("Pick", (Variable("?object", hammer),), set(), set(), set())
+    with pytest.raises(SkillLibraryError, match=r"saved signature \[\('\?object', 'peg'\)\]"):
+        lib.load(pick_hammer, LAYOUT)
+    with pytest.raises(SkillLibraryError, match="saved act_dim 2, target env has 3"):
+        lib.load(PICK, LAYOUT, act_dim=3)
+    with pytest.raises(SkillNotFoundError, match=r"'Place' is not in the library .*has: Pick"):
+        lib.load("Place", LAYOUT)
+    with pytest.raises(SkillLibraryError, match="observation layout has 5 dims"):
+        lib.save(PICK, _trained_sac(), ObservationLayout.of([("x", 5)]), task="T")
+
+
+def test_corrupt_weights_are_refused(tmp_path: Path) -> None:
+    lib = SkillLibrary(tmp_path)
+    lib.save(PICK, _trained_sac(), LAYOUT, task="StowHammer")
+    weights = tmp_path / "Pick" / "weights.ckpt"
+    raw = bytearray(weights.read_bytes())
+    raw[-7] ^= 0x55
+    weights.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointCorruptError, match=r"Pick/weights\.ckpt.*checksum"):
+        lib.load(PICK, LAYOUT)
+    (tmp_path / "Pick" / "manifest.json").write_text("{")
+    with pytest.raises(SkillLibraryError, match="manifest is not valid JSON"):
+        lib.load(PICK, LAYOUT)
+
+
+def test_layout_validation() -> None:
+    assert LAYOUT.dim == 4 and LAYOUT.slices()["?object.pos"] == slice(2, 4)
+    assert ObservationLayout.from_json(LAYOUT.to_json()) == LAYOUT
+    assert LAYOUT.mismatch(LAYOUT) is None
+    with pytest.raises(LayoutError, match="duplicate"):
+        ObservationLayout.of([("a", 1), ("a", 2)])
+    with pytest.raises(LayoutError, match="size 0 must be > 0"):
+        ObservationLayout.of([("a", 0)])
