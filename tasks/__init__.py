@@ -4,6 +4,7 @@ Each module holds one task class (a `league_ms.envs.LeagueTaskEnv` subclass) and
 domain and goals from `tasks/pddl/<task>/`.
 """
 
+from tasks.peg_in_hole import PegInHoleEnv
 from tasks.stack_at_target import StackAtTargetEnv
 
-__all__ = ["StackAtTargetEnv"]
+__all__ = ["PegInHoleEnv", "StackAtTargetEnv"]

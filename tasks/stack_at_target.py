@@ -44,6 +44,13 @@ from league_ms.envs.building import build_box_actor, build_marker
 from league_ms.envs.geometry import yaw_quat
 from league_ms.envs.grasp import grasped_flags
 from league_ms.envs.sampling import sample_xy
+from league_ms.envs.scripted import (
+    GRASP_PERIOD_CUBE,
+    PlaceOnSupport,
+    ScriptedSkillConfig,
+    TopDownPick,
+    WaypointSkill,
+)
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stack_at_target"
 
@@ -231,7 +238,16 @@ class StackAtTargetEnv(LeagueTaskEnv):
         return s.take(s.extra["clear"], sup)
 
     # ----------------------------------------------------------------------------------------
-    # Operator rewards
+    # Scripted skills and operator rewards
+
+    def scripted_skills(
+        self, config: ScriptedSkillConfig | None = None
+    ) -> dict[str, WaypointSkill]:
+        """Privileged waypoint skills per lifted operator (league_ms.envs.scripted)."""
+        return {
+            "Pick": TopDownPick(self, GRASP_PERIOD_CUBE, lift_height=0.12, config=config),
+            "Place": PlaceOnSupport(self, config),
+        }
 
     def support_top(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
         """[N, K, 3] where a cube's centre sits when it rests on support `sup` (base frame)."""

@@ -225,6 +225,10 @@ class LeagueTaskEnv(BaseEnv):
     TRAIN_GOAL: ClassVar[str] = "train"
     FEATURE_LAYOUTS: ClassVar[Mapping[str, FeatureLayout]] = {}
     CONFIG_CLASS: ClassVar[type[TaskEnvConfig]] = TaskEnvConfig
+    RENDER_CAMERA_EYE: ClassVar[tuple[float, float, float]] = (0.35, -0.5, 0.45)
+    """Where the 512x512 human render camera sits (world frame) ..."""
+    RENDER_CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (-0.02, 0.0, 0.02)
+    """... and the point it looks at."""
     _classifier_methods: ClassVar[dict[str, str]] = {}
     _reward_methods: ClassVar[dict[str, str]] = {}
 
@@ -395,7 +399,7 @@ class LeagueTaskEnv(BaseEnv):
 
     @property
     def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at([0.6, 0.7, 0.6], [0.0, 0.0, 0.1])
+        pose = sapien_utils.look_at(list(self.RENDER_CAMERA_EYE), list(self.RENDER_CAMERA_TARGET))
         return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
 
     def _load_agent(self, options: dict) -> None:
@@ -456,6 +460,14 @@ class LeagueTaskEnv(BaseEnv):
     def _step_state_extra(self, pose: torch.Tensor) -> dict[str, torch.Tensor]:
         """Task-specific quantities to cache in StepState.extra (given base-frame poses)."""
         return {}
+
+    def scripted_skills(self, config: Any = None) -> dict[str, Any]:
+        """Lifted operator name -> privileged scripted skill (league_ms.envs.scripted)."""
+        raise NotImplementedError(f"{type(self).__name__} defines no scripted skills")
+
+    def support_top(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
+        """[N, K, 3] resting point of a placed object on supports `sup` (tasks with Place)."""
+        raise NotImplementedError(f"{type(self).__name__} has no placement supports")
 
     def _task_state(self) -> dict[str, torch.Tensor]:
         """Non-simulator task state ([N, ...] tensors) that save/restore must carry."""

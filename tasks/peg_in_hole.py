@@ -1,0 +1,339 @@
+"""PegInHole (paper Sec. III-A running example, Sec. IV-A): insert two pegs into two side holes.
+
+Objects (tasks/pddl/peg_in_hole): `peg1`, `peg2` (square pegs lying on the table) and `hole1`,
+`hole2`: two horizontal blind holes in the -x face of one fixed block (kinematic: the robot cannot
+move it; each reset places it). Operators Pick(?p) and Insert(?p, ?h). Goals: `train` peg1->hole1
+and peg2->hole2; `test_swapped` peg1->hole2, peg2->hole1; `test_peg1_hole2` only peg1->hole2.
+
+Geometry is the same in every env and built once per reconfiguration (ManiSkill's
+PegInsertionSide rebuilds per-env pegs and boxes on every reset). Hole clearance is
+`hole_clearance` per side (4 mm by default) around a 3 cm square peg.
+
+Features: a peg's x(o) is its centre pose + half sizes (3); a hole's is the pose of its mouth
+frame (origin at the centre of the opening, x axis along the hole into the block) + half size
+(1) + depth (1).
+
+Predicates:
+- In(p, h): the peg end pointing into the hole lies at least `min_insertion` inside it (along the
+  hole axis, not past its bottom), within the hole's cross-section (+ 3 mm), and the peg axis is
+  within `max_insert_angle` of the hole axis.
+- IsClear(h): no peg is In h.  OnTable(p): the peg's centre is within 1 cm of its lying height
+  and it is In no hole.  Holding(p): the Panda grasps p.  HandEmpty(): it grasps no peg.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+import sapien
+import torch
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs import Pose
+
+from league_ms.envs.base import (
+    FeatureLayout,
+    LeagueTaskEnv,
+    StepState,
+    TaskEnvConfig,
+    classifier,
+    operator_reward,
+)
+from league_ms.envs.building import SideHoleBlockGeometry, build_box_actor, build_side_hole_block
+from league_ms.envs.geometry import local_x_axis, quat_apply, yaw_quat
+from league_ms.envs.grasp import grasped_flags
+from league_ms.envs.sampling import sample_xy
+from league_ms.envs.scripted import (
+    GRASP_PERIOD_PEG,
+    ScriptedSkillConfig,
+    SideInsert,
+    TopDownPick,
+    WaypointSkill,
+)
+
+PDDL_DIR = Path(__file__).parent / "pddl" / "peg_in_hole"
+
+
+@dataclass
+class PegInHoleConfig(TaskEnvConfig):
+    """Geometry, tolerances and reset distribution of PegInHole."""
+
+    peg_half_length: float = 0.06
+    """Half length of each peg along its axis (m)."""
+    peg_half_width: float = 0.015
+    """Half side of the pegs' square cross-section (m)."""
+    hole_clearance: float = 0.004
+    """Gap between peg and hole wall on each side (m)."""
+    hole_depth: float = 0.065
+    """Depth of the blind holes (m)."""
+    hole_height: float = 0.07
+    """Height of the hole axes above the table (m): above the lying pegs, so a carried peg
+    clears them on its way in."""
+    hole_spacing: float = 0.11
+    """Lateral distance between the two holes' axes (m)."""
+    min_insertion: float = 0.02
+    """In(p, h) needs the leading peg end at least this deep in the hole (m)."""
+    max_insert_angle: float = math.radians(20)
+    """In(p, h) needs the peg axis within this angle of the hole axis (rad)."""
+    block_xy_low: tuple[float, float] = (0.11, -0.04)
+    """Lower corner of the block centre's xy sampling box (world frame, m)."""
+    block_xy_high: tuple[float, float] = (0.14, 0.04)
+    """Upper corner of that box."""
+    block_yaw_range: float = 0.2
+    """The block's yaw is uniform in [-range, range] (rad); its holes face the robot."""
+    peg_xy_low: tuple[float, float] = (-0.22, -0.22)
+    """Lower corner of the pegs' xy sampling box (world frame, m)."""
+    peg_xy_high: tuple[float, float] = (-0.1, 0.22)
+    """Upper corner of that box."""
+    peg_yaw_range: float = 0.5
+    """Each peg's axis yaw is uniform in [-range, range] around +x (rad)."""
+    peg_separation: float = 0.14
+    """Minimum distance between the two pegs' centres (m)."""
+    lift_height: float = 0.05
+    """Lift (m above the lying height) that completes the Pick reward's lift term."""
+    colors: dict[str, list[float]] = field(
+        default_factory=lambda: {
+            "peg1": [0.93, 0.45, 0.34, 1],
+            "peg2": [0.25, 0.45, 0.9, 1],
+            "block": [1.0, 0.82, 0.54, 1],
+        }
+    )
+    """Render colours (RGBA)."""
+
+
+@register_env("PegInHole-v0", max_episode_steps=400)
+class PegInHoleEnv(LeagueTaskEnv):
+    """Two pegs and a block with two side holes; see the module docstring."""
+
+    PDDL_DIR = PDDL_DIR
+    CONFIG_CLASS = PegInHoleConfig
+    FEATURE_LAYOUTS: ClassVar[dict[str, FeatureLayout]] = {
+        "peg": FeatureLayout((("half_size", 3),)),
+        "hole": FeatureLayout((("half_size", 1), ("depth", 1))),
+    }
+    RENDER_CAMERA_EYE = (-0.2, -0.55, 0.35)  # looking at the holes in the block's -x face
+    RENDER_CAMERA_TARGET = (0.08, 0.0, 0.05)
+    config: PegInHoleConfig
+
+    # ----------------------------------------------------------------------------------------
+    # Scene
+
+    def _load_task_scene(self, options: dict) -> None:
+        cfg = self.config
+        L, r = cfg.peg_half_length, cfg.peg_half_width
+        hole_half = r + cfg.hole_clearance
+        self.geometry = SideHoleBlockGeometry(
+            half_extents=(0.04, cfg.hole_spacing / 2 + hole_half + 0.025, cfg.hole_height - 0.015),
+            hole_half_size=hole_half,
+            hole_depth=cfg.hole_depth,
+            hole_y=(-cfg.hole_spacing / 2, cfg.hole_spacing / 2),
+            hole_z=cfg.hole_height,
+        )
+        self.pegs = [
+            build_box_actor(
+                self.scene, name, [L, r, r], cfg.colors[name], sapien.Pose(p=[-0.15, y, r])
+            )
+            for name, y in (("peg1", -0.1), ("peg2", 0.1))
+        ]
+        self.block = build_side_hole_block(
+            self.scene, "block", self.geometry, cfg.colors["block"], sapien.Pose(p=[0.12, 0, 0])
+        )
+        dev = self.device
+        self._peg_ids = torch.tensor(
+            [self.object_index["peg1"], self.object_index["peg2"]], device=dev
+        )
+        self._hole_ids = torch.tensor(
+            [self.object_index["hole1"], self.object_index["hole2"]], device=dev
+        )
+        # hole1 is the hole at -y in the block frame (the robot's right), hole2 at +y
+        self._mouths = torch.tensor(self.geometry.hole_mouths(), device=dev)  # [2, 3]
+        self._hole_half = hole_half
+
+    def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
+        cfg = self.config
+        b, dev = len(env_idx), self.device
+        rng = self._batched_episode_rng[env_idx]
+        block_xy = torch.as_tensor(
+            rng.uniform(cfg.block_xy_low, cfg.block_xy_high), dtype=torch.float32, device=dev
+        )
+        block_yaw = torch.as_tensor(
+            rng.uniform(-cfg.block_yaw_range, cfg.block_yaw_range), dtype=torch.float32, device=dev
+        )
+        self.block.set_pose(
+            Pose.create_from_pq(
+                p=torch.cat([block_xy, torch.zeros((b, 1), device=dev)], 1), q=yaw_quat(block_yaw)
+            )
+        )
+        lo, hi = cfg.peg_xy_low, cfg.peg_xy_high
+        p1 = sample_xy(rng, lo, hi, device=dev, what="peg1")
+        p2 = sample_xy(rng, lo, hi, [(p1, cfg.peg_separation)], device=dev, what="peg2")
+        yaws = torch.as_tensor(
+            rng.uniform(-cfg.peg_yaw_range, cfg.peg_yaw_range, size=2),
+            dtype=torch.float32,
+            device=dev,
+        )
+        z = torch.full((b, 1), cfg.peg_half_width, device=dev)
+        for peg, xy, yaw in ((self.pegs[0], p1, yaws[:, 0]), (self.pegs[1], p2, yaws[:, 1])):
+            peg.set_pose(Pose.create_from_pq(p=torch.cat([xy, z], 1), q=yaw_quat(yaw)))
+
+    # ----------------------------------------------------------------------------------------
+    # Features
+
+    def _object_poses_world(self) -> torch.Tensor:
+        block = self.block.pose.raw_pose  # [N, 7]
+        n = block.shape[0]
+        q = block[:, None, 3:].expand(n, 2, 4)
+        mouths = block[:, None, :3] + quat_apply(q, self._mouths[None].expand(n, 2, 3))
+        poses = [None] * len(self.objects)
+        for k in range(2):
+            poses[self._peg_ids[k]] = self.pegs[k].pose.raw_pose
+            poses[self._hole_ids[k]] = torch.cat([mouths[:, k], q[:, k]], -1)
+        return torch.stack(poses, dim=1)
+
+    def _object_grasped(self) -> torch.Tensor:
+        out = torch.zeros((self.num_envs, len(self.objects)), dtype=torch.bool, device=self.device)
+        out[:, self._peg_ids] = grasped_flags(self.agent, self.pegs)
+        return out
+
+    def _feature_extras(self) -> dict[str, torch.Tensor]:
+        n, cfg = self.num_envs, self.config
+        peg = torch.tensor(
+            [cfg.peg_half_length, cfg.peg_half_width, cfg.peg_half_width], device=self.device
+        ).expand(n, 3)
+        hole = torch.tensor([self._hole_half, cfg.hole_depth], device=self.device).expand(n, 2)
+        return {"peg1": peg, "peg2": peg, "hole1": hole, "hole2": hole}
+
+    def _step_state_extra(self, pose: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Peg/hole relations once per step: insertion geometry for every (peg, hole) pair."""
+        cfg = self.config
+        pegs, holes = pose[:, self._peg_ids], pose[:, self._hole_ids]  # [N, 2, 7]
+        u = local_x_axis(pegs[..., 3:])  # peg axes [N, 2, 3]
+        a = local_x_axis(holes[..., 3:])  # hole axes (into the block) [N, 2, 3]
+        cos = (u[:, :, None] * a[:, None]).sum(-1)  # [N, peg, hole]
+        sign = torch.where(cos >= 0, 1.0, -1.0)
+        lead = pegs[:, :, None, :3] + (sign * cfg.peg_half_length)[..., None] * u[:, :, None]
+        rel = lead - holes[:, None, :, :3]  # lead end relative to the mouth [N, peg, hole, 3]
+        depth = (rel * a[:, None]).sum(-1)
+        lateral = rel - depth[..., None] * a[:, None]
+        lateral_z = lateral[..., 2].abs()
+        lateral_y = torch.linalg.norm(lateral[..., :2], dim=-1)
+        margin = self._hole_half + 0.003
+        inserted = (
+            (depth >= cfg.min_insertion)
+            & (depth <= cfg.hole_depth + 0.005)
+            & (lateral_y <= margin)
+            & (lateral_z <= margin)
+            & (cos.abs() >= math.cos(cfg.max_insert_angle))
+        )
+        in_any = inserted.any(-1)  # [N, peg]
+        on_table = ((pegs[..., 2] - cfg.peg_half_width).abs() < 0.01) & ~in_any
+        # per-pair lateral offset of the peg centre from the hole axis, for the Insert reward
+        c_rel = pegs[:, :, None, :3] - holes[:, None, :, :3]
+        c_lat = c_rel - (c_rel * a[:, None]).sum(-1, keepdim=True) * a[:, None]
+        return {
+            "inserted": inserted,
+            "depth": depth,
+            "lead_lateral": torch.linalg.norm(lateral, dim=-1),
+            "centre_lateral": torch.linalg.norm(c_lat, dim=-1),
+            "on_table": on_table,
+        }
+
+    def _pair(self, s: StepState, key: str, p: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """Look up a [N, peg, hole] relation for object indices p, h ([B, K]) -> [N, K]."""
+        return s.extra[key][s.env_arange, self._peg_slot[p], self._hole_slot[h]]
+
+    @property
+    def _peg_slot(self) -> torch.Tensor:
+        return self._slots("_peg_slot_t", self._peg_ids)
+
+    @property
+    def _hole_slot(self) -> torch.Tensor:
+        return self._slots("_hole_slot_t", self._hole_ids)
+
+    def _slots(self, attr: str, ids: torch.Tensor) -> torch.Tensor:
+        """Object index -> position among the pegs (or holes); -1 would be a wrong-type object."""
+        t = getattr(self, attr, None)
+        if t is None:
+            t = torch.zeros(len(self.objects), dtype=torch.long, device=self.device)
+            t[ids] = torch.arange(len(ids), device=self.device)
+            setattr(self, attr, t)
+        return t
+
+    # ----------------------------------------------------------------------------------------
+    # Predicates
+
+    @classifier("HandEmpty")
+    def classify_hand_empty(self, s: StepState) -> torch.Tensor:
+        return ~s.grasped.any(-1)
+
+    @classifier("Holding")
+    def classify_holding(self, s: StepState, p: torch.Tensor) -> torch.Tensor:
+        return s.take(s.grasped, p)
+
+    @classifier("OnTable")
+    def classify_on_table(self, s: StepState, p: torch.Tensor) -> torch.Tensor:
+        return s.extra["on_table"][s.env_arange, self._peg_slot[p]]
+
+    @classifier("In")
+    def classify_in(self, s: StepState, p: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        return self._pair(s, "inserted", p, h)
+
+    @classifier("IsClear")
+    def classify_is_clear(self, s: StepState, h: torch.Tensor) -> torch.Tensor:
+        return ~s.extra["inserted"].any(1)[s.env_arange, self._hole_slot[h]]
+
+    # ----------------------------------------------------------------------------------------
+    # Scripted skills and operator rewards
+
+    def scripted_skills(
+        self, config: ScriptedSkillConfig | None = None
+    ) -> dict[str, WaypointSkill]:
+        """Privileged waypoint skills per lifted operator (league_ms.envs.scripted)."""
+        cfg = self.config
+        return {
+            "Pick": TopDownPick(self, GRASP_PERIOD_PEG, lift_height=0.12, config=config),
+            "Insert": SideInsert(
+                self, cfg.peg_half_length, depth=cfg.min_insertion + 0.02, config=config
+            ),
+        }
+
+    @operator_reward("Pick")
+    def reward_pick(self, s: StepState, p: torch.Tensor) -> torch.Tensor:
+        """Pick(p), robosuite-style stages, each in [0, 1], sum / 3:
+
+        - reach = 1 - tanh(10 d), d = |TCP - peg centre| (m) (the paper's Pick reward);
+        - grasp = 1 if Holding(p);
+        - lift = grasp * clip((z_p - peg half width) / lift_height, 0, 1).
+        1 exactly when the effects hold (Holding(p), not HandEmpty, not OnTable(p)).
+        """
+        peg = s.take(s.pose, p)[:, 0, :3]
+        d = torch.linalg.norm(s.tcp[:, :3] - peg, dim=-1)
+        reach = 1.0 - torch.tanh(10.0 * d)
+        grasp = s.take(s.grasped, p)[:, 0].float()
+        lift = ((peg[:, 2] - self.config.peg_half_width) / self.config.lift_height).clamp(0, 1)
+        return (reach + grasp + grasp * lift) / 3.0
+
+    @operator_reward("Insert")
+    def reward_insert(self, s: StepState, p: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """Insert(p, h), stages each in [0, 1], sum / 3:
+
+        - align = (1 - tanh(10 (e + c))) while Holding(p) or In(p, h), where e and c are the
+          distances (m) of the peg's leading end and of its centre from the hole axis line;
+        - depth = clip(depth of the leading end / min_insertion, 0, 1), counted only while the
+          leading end is inside the hole's cross-section (lined up);
+        - release = In(p, h) * gripper opening.
+        1 exactly when the effects hold (In(p, h), HandEmpty, not Holding(p), not IsClear(h)).
+        """
+        held = s.take(s.grasped, p)[:, 0]
+        inserted = self._pair(s, "inserted", p, h)[:, 0]
+        e = self._pair(s, "lead_lateral", p, h)[:, 0]
+        c = self._pair(s, "centre_lateral", p, h)[:, 0]
+        align = (held | inserted).float() * (1.0 - torch.tanh(10.0 * (e + c)))
+        lined_up = (e <= self._hole_half).float()
+        depth = lined_up * (self._pair(s, "depth", p, h)[:, 0] / self.config.min_insertion).clamp(
+            0, 1
+        )
+        release = inserted.float() * s.gripper_opening
+        return (align + depth + release) / 3.0
