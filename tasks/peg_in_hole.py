@@ -43,7 +43,7 @@ from league_ms.envs.base import (
 )
 from league_ms.envs.building import SideHoleBlockGeometry, build_box_actor, build_side_hole_block
 from league_ms.envs.geometry import local_x_axis, quat_apply, yaw_quat
-from league_ms.envs.grasp import grasped_flags
+from league_ms.envs.grasp import GraspDetector
 from league_ms.envs.sampling import sample_xy
 from league_ms.envs.scripted import (
     GRASP_PERIOD_PEG,
@@ -140,6 +140,7 @@ class PegInHoleEnv(LeagueTaskEnv):
         self.block = build_side_hole_block(
             self.scene, "block", self.geometry, cfg.colors["block"], sapien.Pose(p=[0.12, 0, 0])
         )
+        self._grasp = GraspDetector(self.agent, self.pegs)
         dev = self.device
         self._peg_ids = torch.tensor(
             [self.object_index["peg1"], self.object_index["peg2"]], device=dev
@@ -194,7 +195,7 @@ class PegInHoleEnv(LeagueTaskEnv):
 
     def _object_grasped(self) -> torch.Tensor:
         out = torch.zeros((self.num_envs, len(self.objects)), dtype=torch.bool, device=self.device)
-        out[:, self._peg_ids] = grasped_flags(self.agent, self.pegs)
+        out[:, self._peg_ids] = self._grasp()
         return out
 
     def _feature_extras(self) -> dict[str, torch.Tensor]:

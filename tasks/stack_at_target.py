@@ -42,7 +42,7 @@ from league_ms.envs.base import (
 )
 from league_ms.envs.building import build_box_actor, build_marker
 from league_ms.envs.geometry import yaw_quat
-from league_ms.envs.grasp import grasped_flags
+from league_ms.envs.grasp import GraspDetector
 from league_ms.envs.sampling import sample_xy
 from league_ms.envs.scripted import (
     GRASP_PERIOD_CUBE,
@@ -109,6 +109,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
             [0.1, 0.8, 0.1, 1],
             sapien.Pose(p=[0, 0, 0.001]),
         )
+        self._grasp = GraspDetector(self.agent, self.cubes)
         n, dev = self.num_envs, self.device
         self.target_pos = torch.zeros((n, 3), device=dev)
         self.spot_pos = torch.zeros((n, 3), device=dev)
@@ -177,7 +178,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
 
     def _object_grasped(self) -> torch.Tensor:
         out = torch.zeros((self.num_envs, len(self.objects)), dtype=torch.bool, device=self.device)
-        out[:, self._cube_ids] = grasped_flags(self.agent, self.cubes)
+        out[:, self._cube_ids] = self._grasp()
         return out
 
     def _feature_extras(self) -> dict[str, torch.Tensor]:

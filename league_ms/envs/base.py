@@ -53,6 +53,7 @@ from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs import Pose
 
 from league_ms.envs import control
+from league_ms.envs.geometry import quat_apply, quat_multiply
 from league_ms.symbolic.grounding import ground
 from league_ms.symbolic.parse import AtomIndex
 from league_ms.symbolic.pddl import Domain, Problem, read_domain, read_problem
@@ -359,6 +360,10 @@ class LeagueTaskEnv(BaseEnv):
         self._goal_masks = {
             name: self.atom_index.mask(p.goal).to(dev) for name, p in self.symbols.problems.items()
         }
+        self._base_p = torch.tensor(ROBOT_BASE_POSE.p, dtype=torch.float32, device=dev)
+        q = torch.tensor(ROBOT_BASE_POSE.q, dtype=torch.float32, device=dev)
+        self._base_q_inv = q * torch.tensor([1.0, -1.0, -1.0, -1.0], device=dev)
+        self._base_rotated = not torch.allclose(q, torch.tensor([1.0, 0, 0, 0], device=dev))
         n = self.num_envs
         self.plan_ops = torch.zeros((n, self.config.max_plan_len), dtype=torch.long, device=dev)
         self.plan_len = torch.ones(n, dtype=torch.long, device=dev)
@@ -486,18 +491,22 @@ class LeagueTaskEnv(BaseEnv):
         """The StepState of the current simulator state (computed at most once per step)."""
         if self._state_cache is not None and self._state_cache[0] == self._cache_version:
             return self._state_cache[1]
-        base_inv = self.agent.robot.pose.inv()
-        world = self._object_poses_world()
-        n, k = world.shape[:2]
-        bp = base_inv.raw_pose[:, None].expand(n, k, POSE_DIM).reshape(-1, POSE_DIM)
-        local = Pose.create(bp) * Pose.create(world.reshape(-1, POSE_DIM))
-        pose = local.raw_pose.reshape(n, k, POSE_DIM)
-        tcp = (base_inv * self.agent.tcp.pose).raw_pose
+        pose = self._to_base_frame(self._object_poses_world())
+        tcp = self._to_base_frame(self.agent.tcp.pose.raw_pose)
         qpos = self.agent.robot.get_qpos()
         opening = (qpos[:, -2:].sum(-1) / 0.08).clamp(0.0, 1.0)
         s = StepState(pose, tcp, opening, self._object_grasped(), self._step_state_extra(pose))
         self._state_cache = (self._cache_version, s)
         return s
+
+    def _to_base_frame(self, world: torch.Tensor) -> torch.Tensor:
+        """World poses [..., 7] -> robot base frame. The Panda's root never moves (fixed base at
+        ROBOT_BASE_POSE), so this is a constant transform: a subtraction when it has no rotation."""
+        p = world[..., :3] - self._base_p
+        if self._base_rotated:
+            q_inv = self._base_q_inv.expand((*world.shape[:-1], 4))
+            return torch.cat([quat_apply(q_inv, p), quat_multiply(q_inv, world[..., 3:])], -1)
+        return torch.cat([p, world[..., 3:]], -1)
 
     def current_atoms(self) -> torch.Tensor:
         """bool [N, n_atoms] ground atoms of the current state (columns: self.atom_index)."""
