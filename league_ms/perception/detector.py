@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from league_ms.perception.camera import CameraModel
+from league_ms.perception.corners import refine_tag_corners
 from league_ms.perception.errors import ImageError
-from league_ms.perception.geometry import F64, transform_from_rvec_tvec
+from league_ms.perception.geometry import F64, rotation_angle_deg, transform_from_rvec_tvec
 from league_ms.perception.tags import (
     APRILTAG_TO_TLTRBRBL,
     FAMILY,
@@ -56,12 +57,27 @@ class DetectorConfig:
     """Reject tags whose shortest edge is shorter than this in the image."""
     max_reprojection_error_px: float = 1.0
     """Reject a tag whose best PnP pose reprojects its corners worse than this (RMS, pixels)."""
-    min_ambiguity_ratio: float = 0.0
-    """Reject a tag when err(2nd IPPE solution) / err(best) is below this (pose-flip risk);
-    0 disables the gate. Multi-tag objects resolve flips by joint refinement instead."""
+    min_ambiguity_ratio: float = 3.0
+    """Reject a tag when err(2nd IPPE solution) / err(best) is below this while the two poses
+    differ by more than `ambiguity_rotation_deg` (a pose flip is likely); 0 disables the gate.
+    Sharp renders gave ratios >= 5.5."""
+    ambiguity_rotation_deg: float = 5.0
+    """Two IPPE poses closer than this in rotation are not an ambiguity that matters (a
+    fronto-parallel tag has a near-1 ratio but both poses agree)."""
     corner_offset_px: float = -0.5
     """Added to libapriltag's corners to reach OpenCV's pixel convention (AprilTag puts pixel
     centres at +0.5)."""
+    refine_corners: bool = True
+    """Re-place each edge at the half-way crossing between black border and white ring
+    (`league_ms.perception.corners`): unbiased under blur narrower than a cell."""
+    max_blur_cells: float = 0.7
+    """Reject a tag whose worst edge looks blurred over more than this many tag cells (length of
+    the box blur explaining the edge profile / cell size across the edge): beyond ~1 the
+    refinement's model breaks and corners move. Measured on 640x480 renders of 30-40 px tags:
+    sharp 0.25-0.57, 3 px motion blur 0.38-0.90; tags accepted at <= 0.7 stayed within 3.3 mm.
+    Needs `refine_corners`."""
+    min_edge_contrast: float = 25.0
+    """Grey levels between white ring and black border below which an edge profile is unusable."""
 
     def __post_init__(self) -> None:
         if self.family != FAMILY:
@@ -76,6 +92,10 @@ class DetectorConfig:
             raise ValueError(f"DetectorConfig.threads must be >= 1, got {self.threads}")
         if self.max_hamming < 0:
             raise ValueError(f"DetectorConfig.max_hamming must be >= 0, got {self.max_hamming}")
+        if self.max_blur_cells <= 0:
+            raise ValueError(
+                f"DetectorConfig.max_blur_cells must be positive, got {self.max_blur_cells}"
+            )
         if self.max_reprojection_error_px <= 0:
             raise ValueError(
                 "DetectorConfig.max_reprojection_error_px must be positive, got "
@@ -94,6 +114,8 @@ class RejectReason(enum.Enum):
     AMBIGUOUS = "IPPE pose ambiguous (two poses explain the corners almost equally well)"
     DUPLICATE = "tag id detected more than once in one frame"
     BEHIND_CAMERA = "no PnP solution in front of the camera"
+    BLURRED = "edges blurred over too large a part of a tag cell (motion blur, defocus)"
+    EDGES_UNUSABLE = "an edge has too few usable profiles (occluded or low contrast)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +140,8 @@ class TagDetection:
     hamming: int
     side_px: float
     """Shortest edge of the tag in the image, pixels."""
+    blur_cells: float = 0.0
+    """Worst edge rise width in tag cells (0 when corner refinement is off)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,6 +216,37 @@ def solve_tag_pose(corners: F64, size: float, K: F64) -> list[tuple[F64, float]]
     return sols
 
 
+class _AprilTagLibrary:
+    """A pupil-apriltags detector that is torn down in a safe order.
+
+    pupil-apriltags 1.0.4's `Detector.__del__` frees the tag family before the detector, whose
+    destroy then reads the freed family (use-after-free; observed as sporadic "Fatal Python
+    error: Aborted" when detectors are garbage collected). Clearing the detector's families
+    first, while they are alive, makes the later destroy a no-op on them.
+    """
+
+    def __init__(self, config: DetectorConfig) -> None:
+        import pupil_apriltags
+
+        self.detector = pupil_apriltags.Detector(
+            families=config.family,
+            nthreads=config.threads,
+            quad_decimate=config.quad_decimate,
+            quad_sigma=config.quad_sigma,
+            refine_edges=int(config.refine_edges),
+            decode_sharpening=config.decode_sharpening,
+        )
+
+    def detect(self, gray: NDArray[np.uint8]) -> list:
+        return self.detector.detect(gray)
+
+    def __del__(self) -> None:
+        det = getattr(self, "detector", None)
+        if det is not None and det.tag_detector_ptr is not None:
+            det.libc.apriltag_detector_clear_families.restype = None
+            det.libc.apriltag_detector_clear_families(det.tag_detector_ptr)
+
+
 class TagDetector:
     """Detects configured tags in images of one camera and estimates each tag's pose."""
 
@@ -201,8 +256,6 @@ class TagDetector:
         tag_sizes: Mapping[int, float],
         config: DetectorConfig | None = None,
     ) -> None:
-        import pupil_apriltags
-
         self.camera = camera
         self.config = config or DetectorConfig()
         bad = {i: s for i, s in tag_sizes.items() if not s > 0}
@@ -210,14 +263,7 @@ class TagDetector:
             raise ValueError(f"TagDetector: tag sizes must be positive, got {bad}")
         self.tag_sizes = dict(tag_sizes)
         c = self.config
-        self._detector = pupil_apriltags.Detector(
-            families=c.family,
-            nthreads=c.threads,
-            quad_decimate=c.quad_decimate,
-            quad_sigma=c.quad_sigma,
-            refine_edges=int(c.refine_edges),
-            decode_sharpening=c.decode_sharpening,
-        )
+        self._detector = _AprilTagLibrary(self.config)
         # printed-tag corner i sits at official corner _roll[i] (Rz(180) swaps TL<->BR, TR<->BL)
         self._roll = np.array([2, 3, 0, 1] if c.tag_source is TagSource.OPENCV else [0, 1, 2, 3])
 
@@ -231,7 +277,7 @@ class TagDetector:
         rejected: list[RejectedTag] = []
         for r in raw:
             tid = int(r.tag_id)
-            outcome = self._process(r, tid, counts[tid])
+            outcome = self._process(r, tid, counts[tid], gray)
             (accepted if isinstance(outcome, TagDetection) else rejected).append(outcome)
         return FrameDetections(
             tuple(sorted(accepted, key=lambda d: d.tag_id)),
@@ -240,7 +286,9 @@ class TagDetector:
             self.camera,
         )
 
-    def _process(self, r, tid: int, count: int) -> TagDetection | RejectedTag:
+    def _process(
+        self, r, tid: int, count: int, gray: NDArray[np.uint8]
+    ) -> TagDetection | RejectedTag:
         c = self.config
         if tid not in self.tag_sizes:
             return RejectedTag(
@@ -267,6 +315,23 @@ class TagDetector:
             return RejectedTag(
                 tid, RejectReason.TOO_SMALL, f"tag {tid}: {side:.1f} px edge < {c.min_side_px}"
             )
+        blur = 0.0
+        if c.refine_corners:
+            ref = refine_tag_corners(gray, raw_corners, c.min_edge_contrast)
+            if not ref.valid:
+                return RejectedTag(
+                    tid,
+                    RejectReason.EDGES_UNUSABLE,
+                    f"tag {tid}: edge profiles unusable (contrast {np.round(ref.contrast)})",
+                )
+            blur = ref.blur_cells
+            if blur > c.max_blur_cells:
+                return RejectedTag(
+                    tid,
+                    RejectReason.BLURRED,
+                    f"tag {tid}: edges rise over {blur:.2f} cells > {c.max_blur_cells}",
+                )
+            raw_corners = ref.corners
         corners = self.camera.undistort_points(raw_corners)
         size = self.tag_sizes[tid]
         sols = solve_tag_pose(corners, size, self.camera.K)
@@ -280,7 +345,11 @@ class TagDetector:
                 RejectReason.REPROJECTION,
                 f"tag {tid}: reprojection {err:.2f} px > {c.max_reprojection_error_px}",
             )
-        if ratio < c.min_ambiguity_ratio:
+        if (
+            alt is not None
+            and ratio < c.min_ambiguity_ratio
+            and rotation_angle_deg(T_best[:3, :3], alt[0][:3, :3]) > c.ambiguity_rotation_deg
+        ):
             return RejectedTag(
                 tid,
                 RejectReason.AMBIGUOUS,
@@ -298,4 +367,5 @@ class TagDetector:
             decision_margin=float(r.decision_margin),
             hamming=int(r.hamming),
             side_px=side,
+            blur_cells=blur,
         )
