@@ -176,9 +176,12 @@ class StartStatePool:
             )
         if not len(other):
             return
-        self._stack()
         other._stack()
-        self._rows = [self._stacked, other._stacked] if len(self) else [other._stacked]
+        if len(self):
+            self._stack()
+            self._rows = [self._stacked, other._stacked]
+        else:
+            self._rows = [other._stacked]
         self.entries += other.entries
         self._stacked = None
         if self.max_size is not None and len(self.entries) > self.max_size:
@@ -426,12 +429,12 @@ def approach_start_states(
     name: str = "approach",
     progress: bool = True,
     require_reached: bool = True,
-) -> StartStatePool:
-    """A new pool: every row of `pool` after running the transition primitive from it.
+) -> tuple[StartStatePool, int]:
+    """(new pool, rows dropped): every row of `pool` after running the transition primitive.
 
     Rows go through the env in batches of num_envs (set_state_dict -> primitive -> record). Rows
-    the primitive does not bring to its pose are dropped when `require_reached` (their count is
-    in the returned pool's `dropped` attribute); rows already approached are copied.
+    the primitive does not bring to its pose are dropped when `require_reached` (and counted);
+    rows already approached are copied.
     """
     from tqdm.auto import tqdm
 
@@ -460,5 +463,4 @@ def approach_start_states(
             out.add_from_env(env, idx, [ops[rows[i]] for i in idx.tolist()], True, name)
         bar.update(k)
     bar.close()
-    out.dropped = dropped  # type: ignore[attr-defined]
-    return out
+    return out, dropped

@@ -1,0 +1,693 @@
+"""SkillEnv: one lifted operator of a LEAGUE task as a batched RL environment (paper Sec. III-B).
+
+Each env resets to a recorded start state (a `StartStatePool` row: the curriculum's failure states
+or states reached by other skills) together with the ground operator to run from it, e.g.
+Pick(cube1, table) or Pick(cube2, target). Then
+
+* observation = EXTRACT(x, op): the robot state followed by the features x(o) of op's parameter
+  objects in parameter order and nothing else, so every ground instance of the lifted operator
+  shares one policy (feudal state abstraction); `full_state=True` gives every object's features
+  plus a one-hot of the binding instead (the Symb+RL ablation);
+* reward = R_psi(x, op) in [0, 1] (`env.operator_reward`), see `RewardMode` for how it is fed;
+* success = op's expected effects hold in the parsed state (`env.effects_hold`); the episode
+  terminates there, or is truncated after the skill horizon H;
+* action = the 5-DoF [dx, dy, dz, dyaw, grip] in [-1, 1] (league_ms.envs.control);
+* optionally a transition primitive at reset brings the TCP 0.04 m above op's object first:
+  `ScriptedApproach` (waypoints on the 5-DoF controller) or `MotionApproach` (OMPL, from
+  league_ms.motion).
+
+`SkillEnv` itself satisfies the learners' batched-env protocol (league_ms.skills.vec_env): torch
+tensors with a leading num_envs on env.device, same-step auto-reset, `info["final_obs"]` and
+`info["success"]`. On a GPU one SkillEnv over N ManiSkill envs is trained directly; on the CPU
+each worker process runs a num_envs=1 SkillEnv inside `SkillGymEnv`, and `make_skill_vec_env`
+joins them with `gymnasium.vector.AsyncVectorEnv` through the learners' `GymVectorAdapter`.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import importlib
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from league_ms.envs import control
+from league_ms.envs.base import POSE_DIM, LeagueTaskEnv
+from league_ms.envs.geometry import nearest_symmetric_yaw, yaw_of
+from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.start_pool import StartStateError, StartStatePool
+from league_ms.skills.layout import ObservationLayout
+from league_ms.skills.vec_env import GymVectorAdapter, StepResult, make_gym_vector_env
+from league_ms.symbolic.structs import LiftedOperator
+
+ROBOT_SEGMENTS: tuple[tuple[str, int], ...] = (
+    ("robot.tcp_pos", 3),
+    ("robot.tcp_rot6d", 6),
+    ("robot.gripper_qpos", 2),
+    ("robot.target_offset", 3),
+)
+"""The robot state at the head of every skill observation (robot base frame):
+
+TCP position; TCP orientation as the first two columns of its rotation matrix (continuous, unlike
+a quaternion of a downward gripper whose w hovers around 0 where the sign flips); both finger
+joint positions; and the 5-DoF controller's target minus the TCP position, which is hidden state
+otherwise (pd_ee_target_delta_pose integrates on the target, which runs ahead when blocked).
+"""
+
+
+class SkillEnvError(RuntimeError):
+    """A SkillEnv was set up inconsistently (operator, pool, control mode, config)."""
+
+
+class RewardMode(str, enum.Enum):
+    """How R_psi in [0, 1] becomes the learner's reward."""
+
+    PSI = "psi"
+    """reward = R_psi. With termination at success, an episode's return is larger when the
+    policy hovers just short of success (shaped rewards up to 0.99 per step) than when it
+    reaches it (1 once): a learner that discounts little prefers not to finish."""
+    ABSORBING = "absorbing"
+    """reward = R_psi - 1 (so 0 at success, where the episode terminates). This is R_psi with
+    success treated as an absorbing state that keeps paying 1, shifted by the constant -1 so the
+    absorbing tail is exactly the terminal's zero value: finishing is always best."""
+
+
+class ApproachMode(str, enum.Enum):
+    """Transition primitive run at reset before the policy acts."""
+
+    NONE = "none"
+    SCRIPTED = "scripted"
+    """`ScriptedApproach`: 5-DoF waypoints (rise, above, down to the approach height)."""
+    MOTION = "motion"
+    """`MotionApproach`: the OMPL approach of league_ms.motion (collision-free joint path)."""
+
+
+@dataclass
+class SkillEnvConfig:
+    """One lifted operator as an RL environment."""
+
+    operator: str = "Pick"
+    """Lifted operator name (a PDDL action of the task)."""
+    horizon: int = 50
+    """Skill horizon H: an episode is truncated after this many policy steps."""
+    full_state: bool = False
+    """Observe every object (+ a one-hot of the binding) instead of EXTRACT (Symb+RL)."""
+    reward_mode: RewardMode = RewardMode.ABSORBING
+    """See RewardMode; info["r_psi"] always carries the raw R_psi in [0, 1]."""
+    terminate_on_success: bool = True
+    """End the episode (terminated, no bootstrap) as soon as the effects hold."""
+    approach: ApproachMode = ApproachMode.NONE
+    """Transition primitive at reset (skipped for pool rows recorded after an approach)."""
+    approach_height: float = 0.04
+    """TCP height above the approached object's pose (m; paper: 0.04)."""
+    approach_param: int = 0
+    """Which operator parameter's object the approach goes to (0: Pick's ?c)."""
+    approach_max_steps: int = 80
+    """Control steps the scripted approach may take before giving up (the env stays put)."""
+    autoreset: bool = True
+    """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
+
+    def __post_init__(self) -> None:
+        self.reward_mode = RewardMode(self.reward_mode)
+        self.approach = ApproachMode(self.approach)
+        if self.horizon < 1:
+            raise SkillEnvError(f"SkillEnvConfig.horizon={self.horizon} must be >= 1")
+        if self.reward_mode is RewardMode.ABSORBING and not self.terminate_on_success:
+            raise SkillEnvError(
+                "reward_mode='absorbing' needs terminate_on_success=True (success is the "
+                "absorbing state); use reward_mode='psi' without termination"
+            )
+
+
+# ------------------------------------------------------------------------------------------
+# EXTRACT
+
+
+def quat_to_rot6d(q: torch.Tensor) -> torch.Tensor:
+    """[..., 6]: first two columns of the rotation matrix of wxyz quaternions q [..., 4]."""
+    w, x, y, z = q.unbind(-1)
+    c0 = torch.stack((1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)), -1)
+    c1 = torch.stack((2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)), -1)
+    return torch.cat((c0, c1), -1)
+
+
+def _arm_target(env: LeagueTaskEnv) -> torch.Tensor | None:
+    ctrl = getattr(env.agent.controller, "controllers", {}).get("arm")
+    target = getattr(ctrl, "_target_pose", None)
+    return None if target is None else target.p
+
+
+class SkillObservation:
+    """EXTRACT(x, op) for one lifted operator of a task: a fixed layout, batched over envs.
+
+    A parameter may be bound by objects of different types (Pick's ?s: a cube, the target or
+    the table); its segments are the union of those types' feature blocks by name, in order of
+    first appearance, and an object without a block gets zeros there. So the observation size
+    depends on the lifted operator only, and Pick(cube1, table) and Pick(cube2, target) share
+    one policy. The result is used by SkillEnv and by whoever executes the skill (the planner).
+    """
+
+    def __init__(
+        self, env: LeagueTaskEnv, operator: LiftedOperator | str, full_state: bool = False
+    ) -> None:
+        name = operator.name if isinstance(operator, LiftedOperator) else operator
+        ops = {op.name: op for op in env.operators}
+        if name not in ops:
+            raise SkillEnvError(f"{type(env).__name__} has no lifted operator {name!r}")
+        self.env = env
+        self.operator = ops[name]
+        self.full_state = full_state
+        segments: list[tuple[str, int]] = list(ROBOT_SEGMENTS)
+        # per slot: (segment-name prefix, [(block name, size)], objects that may fill it)
+        self._slots: list[tuple[str, list[tuple[str, int]], list[int]]] = []
+        if full_state:
+            for i, o in enumerate(env.objects):
+                lay = env.feature_layout(o)
+                self._slots.append((o.name, [("pose", POSE_DIM), *lay.extras], [i]))
+            for v in self.operator.parameters:
+                segments.append((f"{v.name}.onehot", len(env.objects)))
+        else:
+            for v in self.operator.parameters:
+                members = [i for i, o in enumerate(env.objects) if o.is_instance(v.type)]
+                if not members:
+                    raise SkillEnvError(
+                        f"{type(env).__name__}: no object can bind {v} of {self.operator.name}"
+                    )
+                blocks: dict[str, int] = {"pose": POSE_DIM}
+                for i in members:
+                    for block, size in env.feature_layout(env.objects[i]).extras:
+                        if blocks.setdefault(block, size) != size:
+                            raise SkillEnvError(
+                                f"feature block {block!r} has sizes {blocks[block]} and {size} "
+                                f"among the objects that can bind {v} of {self.operator.name}"
+                            )
+                self._slots.append((v.name, list(blocks.items()), members))
+        slot_segments = [(f"{p}.{b}", n) for p, blocks, _ in self._slots for b, n in blocks]
+        if full_state:  # objects first, then the binding one-hots after them
+            segments = (
+                segments[: len(ROBOT_SEGMENTS)] + slot_segments + segments[len(ROBOT_SEGMENTS) :]
+            )
+        else:
+            segments += slot_segments
+        self.layout = ObservationLayout.of(segments)
+        self.dim = self.layout.dim
+        self._n_objects = len(env.objects)
+
+    def robot_state(self) -> torch.Tensor:
+        env = self.env
+        s = env.step_state()
+        tcp = s.tcp
+        fingers = env.agent.robot.get_qpos()[:, -2:]
+        target = _arm_target(env)
+        offset = torch.zeros_like(tcp[:, :3]) if target is None else target - tcp[:, :3]
+        return torch.cat([tcp[:, :3], quat_to_rot6d(tcp[:, 3:]), fingers, offset], -1)
+
+    def _slot_table(self, feats: dict[str, torch.Tensor], blocks, members) -> torch.Tensor:
+        """[N, n_objects, D] features of every object laid out in one slot's blocks."""
+        env = self.env
+        n, dev = env.num_envs, env.device
+        width = sum(size for _, size in blocks)
+        table = torch.zeros((n, self._n_objects, width), device=dev)
+        for i in members:
+            o = env.objects[i]
+            lay = env.feature_layout(o)
+            x = feats[o.name]
+            col = 0
+            for block, size in blocks:
+                if block == "pose" or block in dict(lay.extras):
+                    table[:, i, col : col + size] = x[:, lay.slice(block)]
+                col += size
+        return table
+
+    def __call__(self, op_ids: torch.Tensor) -> torch.Tensor:
+        """[N, dim] observations for ground operators `op_ids` ([N] env.ground_operators ids)."""
+        env = self.env
+        ids = env.ground_operator_ids(op_ids)
+        if bool((env._op_lifted[ids] != env.operators.index(self.operator)).any()):
+            raise SkillEnvError(f"EXTRACT of {self.operator.name} got another operator's ids")
+        args = env._op_args[ids]  # [N, max_arity]
+        feats = env.object_features()
+        parts = [self.robot_state()]
+        arange = torch.arange(env.num_envs, device=env.device)
+        if self.full_state:
+            for _, blocks, members in self._slots:
+                parts.append(self._slot_table(feats, blocks, members)[:, members[0]])
+            for p in range(len(self.operator.parameters)):
+                parts.append(torch.nn.functional.one_hot(args[:, p], self._n_objects).float())
+        else:
+            for p, (_, blocks, members) in enumerate(self._slots):
+                parts.append(self._slot_table(feats, blocks, members)[arange, args[:, p]])
+        return torch.cat(parts, -1)
+
+
+# ------------------------------------------------------------------------------------------
+# Transition primitives
+
+
+def gripper_hold_action(env: LeagueTaskEnv) -> torch.Tensor:
+    """[N] normalised gripper action that keeps the gripper's current position target."""
+    ctrl = env.agent.controller.controllers["gripper"]
+    target = getattr(ctrl, "_target_qpos", None)
+    q = (target if target is not None else ctrl.qpos)[:, 0]
+    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
+    return (2.0 * (q - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+
+
+class _ApproachWaypoints(WaypointSkill):
+    """Rise to the safe height, move above the object, descend to `height` above its pose."""
+
+    operator = "approach"
+
+    def __init__(
+        self,
+        env: LeagueTaskEnv,
+        param: int,
+        height: float,
+        yaw_period: float,
+        config: ScriptedSkillConfig | None = None,
+    ) -> None:
+        super().__init__(env, config)
+        self.param, self.height, self.yaw_period = param, height, yaw_period
+
+    def phases(self, s, args: torch.Tensor) -> list[Phase]:
+        c = self.cfg
+        obj = s.take(s.pose, args[:, self.param : self.param + 1])[:, 0]
+        _, ctrl_yaw = self.controller_target()
+        yaw = nearest_symmetric_yaw(ctrl_yaw, yaw_of(obj[:, 3:]), self.yaw_period)
+        goal = obj[:, :3] + torch.tensor([0.0, 0.0, self.height], device=obj.device)
+        high = goal.clone()
+        high[:, 2] = torch.clamp(high[:, 2], min=c.safe_height)
+        any_yaw = 2 * math.pi
+        open_ = control.GRIPPER_OPEN
+        return [
+            Phase(self._rise(s), ctrl_yaw, open_, 0.02, yaw_tol=any_yaw),
+            Phase(high, yaw, open_, 0.01),
+            Phase(goal, yaw, open_, 0.004, dwell=3, max_step=c.max_step / 2),
+            Phase(self._hold(s), yaw, open_, 1.0),
+        ]
+
+
+class ScriptedApproach:
+    """A transition primitive on the 5-DoF controller: TCP to `height` above op's object.
+
+    The fallback of the motion-planned approach: no collision checking, straight waypoints at the
+    safe height, the grasp yaw of the task's scripted skill for this operator (its `yaw_period`,
+    else pi). Envs outside `mask` hold still meanwhile (their target and gripper stay put).
+    """
+
+    def __init__(
+        self,
+        height: float = 0.04,
+        param: int = 0,
+        max_steps: int = 80,
+        yaw_period: float | None = None,
+        config: ScriptedSkillConfig | None = None,
+    ) -> None:
+        self.height, self.param, self.max_steps = height, param, max_steps
+        self.yaw_period, self.config = yaw_period, config
+        self._skills: dict[int, _ApproachWaypoints] = {}
+
+    def _skill(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> _ApproachWaypoints:
+        key = id(env)
+        if key not in self._skills:
+            period = self.yaw_period
+            if period is None:
+                name = env.ground_operators[int(op_ids[0])].name
+                scripted = env.scripted_skills().get(name)
+                period = float(getattr(scripted, "yaw_period", math.pi))
+            self._skills[key] = _ApproachWaypoints(
+                env, self.param, self.height, period, self.config
+            )
+        return self._skills[key]
+
+    def __call__(
+        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        skill = self._skill(env, op_ids)
+        skill.reset(mask)
+        args = env._op_args[env.ground_operator_ids(op_ids)]
+        last = 3
+        hold = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
+        hold[:, 4] = gripper_hold_action(env)
+        for _ in range(self.max_steps):
+            act = torch.where(mask[:, None], skill.act(args), hold)
+            env.step(act)
+            if bool(((skill.phase >= last) | ~mask).all()):
+                break
+        return mask & (skill.phase >= last)
+
+
+class MotionApproach:
+    """The OMPL transition primitive of league_ms.motion, to `height` above op's object.
+
+    Plans (optionally in worker processes) and executes collision-free joint paths, then the env
+    continues in its 5-DoF mode with the controller target resynced. Envs outside `mask` hold.
+    """
+
+    def __init__(
+        self, height: float = 0.04, param: int = 0, workers: int = 0, seed: int = 0
+    ) -> None:
+        from league_ms.motion import ApproachConfig, PlanningPool
+
+        self.config = ApproachConfig(height=height)
+        self.param = param
+        self.pool = PlanningPool(self.config, workers, seed)
+
+    def __call__(
+        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
+    ) -> torch.Tensor:
+        from league_ms.motion import approach_requests, execute_approaches
+        from league_ms.motion.scene_model import pose_to_matrix
+
+        ids = env.ground_operator_ids(op_ids)
+        obj = env._op_args[ids][:, self.param]
+        world = env._object_poses_world()[torch.arange(env.num_envs, device=env.device), obj]
+        poses = np.stack([pose_to_matrix(w) for w in world.detach().cpu().numpy()])
+        which = mask.nonzero()[:, 0].tolist()
+        requests = approach_requests(env, poses, self.config, env_ids=which)
+        futures = self.pool.submit(requests)
+        plans: list[Any] = [None] * env.num_envs
+        for i, fut in zip(which, futures, strict=True):
+            plans[i] = fut
+        with _joint_actions(env):
+            reports = execute_approaches(env, plans, self.config)
+        env._invalidate()
+        reached = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        for r in reports:
+            reached[r.env_idx] = bool(r.reached)
+        return reached & mask
+
+    def close(self) -> None:
+        self.pool.close()
+
+
+class _joint_actions:
+    """Let joint-position actions through LeagueTaskEnv's 5-DoF action mapping meanwhile.
+
+    LeagueTaskEnv maps every tensor action as a 5-DoF action while it is in 5-DoF mode; the
+    motion primitive switches the agent to pd_joint_pos and steps joint targets, so the mapping
+    is suspended for as long as it runs.
+    """
+
+    def __init__(self, env: LeagueTaskEnv) -> None:
+        self.env = env
+
+    def __enter__(self) -> None:
+        self.saved = self.env._five_dof
+        self.env._five_dof = False
+
+    def __exit__(self, *exc: object) -> None:
+        self.env._five_dof = self.saved
+
+
+def make_approach(cfg: SkillEnvConfig, seed: int = 0) -> Any:
+    """The transition primitive `cfg.approach` names (None for ApproachMode.NONE)."""
+    if cfg.approach is ApproachMode.NONE:
+        return None
+    if cfg.approach is ApproachMode.SCRIPTED:
+        return ScriptedApproach(cfg.approach_height, cfg.approach_param, cfg.approach_max_steps)
+    return MotionApproach(cfg.approach_height, cfg.approach_param, seed=seed)
+
+
+# ------------------------------------------------------------------------------------------
+# The environment
+
+
+class SkillEnv:
+    """One lifted operator over a LeagueTaskEnv as a `BatchedEnv` (see the module docstring).
+
+    `env` is the unwrapped task env in its 5-DoF control mode (any num_envs, CPU or GPU);
+    `pool` holds the start states (all of `config.operator`). `approach` overrides the
+    primitive that `config.approach` would build.
+    """
+
+    def __init__(
+        self,
+        env: LeagueTaskEnv,
+        pool: StartStatePool,
+        config: SkillEnvConfig | None = None,
+        approach: Any = None,
+        seed: int = 0,
+    ) -> None:
+        self.cfg = cfg = config or SkillEnvConfig()
+        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        if env.control_mode != control.FIVE_DOF_CONTROL_MODE:
+            raise SkillEnvError(
+                f"SkillEnv acts with the 5-DoF action; env control_mode is {env.control_mode!r}"
+            )
+        if pool.operator != cfg.operator:
+            raise SkillEnvError(
+                f"SkillEnv for {cfg.operator} got a start-state pool of {pool.operator}"
+            )
+        if not len(pool):
+            raise SkillEnvError(f"start-state pool of {cfg.operator} is empty")
+        self.env = env
+        self.pool = pool
+        self.extract = SkillObservation(env, cfg.operator, cfg.full_state)
+        self.operator = self.extract.operator
+        self.layout = self.extract.layout
+        self.num_envs = env.num_envs
+        self.obs_dim = self.layout.dim
+        self.act_dim = control.ACTION_DIM
+        self.device = env.device
+        self.action_low = -torch.ones(self.act_dim, device=self.device)
+        self.action_high = torch.ones(self.act_dim, device=self.device)
+        self.approach = approach if approach is not None else make_approach(cfg, seed)
+        dev = self.device
+        self._entry_ops = torch.tensor(
+            [env.ground_operator_index[op] for op in pool.ground_operators(env)], device=dev
+        )
+        self._entry_approached = pool.approached_mask().to(dev)
+        self._states = pool.rows(torch.arange(len(pool)), dev)
+        li = env.operators.index(self.operator)
+        self.instance_ops = (env._op_lifted == li).nonzero()[:, 0]
+        """Ids (into env.ground_operators) of all ground instances of the lifted operator."""
+        self.instance_labels = [str(env.ground_operators[i]) for i in self.instance_ops.tolist()]
+        """`Pick(cube1, table)`, ...: info["instance"] indexes this list."""
+        self._instance_of = torch.full((len(env.ground_operators),), -1, device=dev)
+        self._instance_of[self.instance_ops] = torch.arange(len(self.instance_ops), device=dev)
+        self.generator = torch.Generator()
+        self.generator.manual_seed(seed)
+        n = self.num_envs
+        self.op_ids = torch.full((n,), int(self._entry_ops[0]), device=dev)
+        """[N] ground operator (ids into env.ground_operators) each env is running."""
+        self.entry = torch.zeros(n, dtype=torch.long, device=dev)
+        """[N] pool row each env's episode started from."""
+        self.t = torch.zeros(n, dtype=torch.long, device=dev)
+        """[N] policy steps in the current episode."""
+        self.approach_reached = torch.ones(n, dtype=torch.bool, device=dev)
+        """[N] whether the episode's transition primitive reached its pose (True if none ran)."""
+
+    # ---------------------------------------------------------------------------------- API
+
+    def reset(self, seed: int | None = None) -> torch.Tensor:
+        """Reset every env from the pool; [N, obs_dim] observations."""
+        if seed is not None:
+            self.generator.manual_seed(seed)
+        self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self.extract(self.op_ids)
+
+    def reset_to(
+        self, rows: torch.Tensor | Sequence[int], env_idx: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Reset envs `env_idx` (default all) to pool rows `rows` (no sampling); observations."""
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        mask[torch.arange(self.num_envs) if env_idx is None else env_idx] = True
+        rows_t = torch.as_tensor(rows, dtype=torch.long).reshape(-1)
+        if len(rows_t) != int(mask.sum()):
+            raise SkillEnvError(f"reset_to: {len(rows_t)} rows for {int(mask.sum())} envs")
+        self._reset_envs(mask, rows_t)
+        return self.extract(self.op_ids)
+
+    def observe(self) -> torch.Tensor:
+        """The current [N, obs_dim] observation (no step)."""
+        return self.extract(self.op_ids)
+
+    def step(self, action: torch.Tensor) -> StepResult:
+        cfg, env = self.cfg, self.env
+        a = torch.as_tensor(action, dtype=torch.float32, device=self.device)
+        _, _, _, _, info = env.step(a.reshape(self.num_envs, self.act_dim))
+        atoms = info["atoms"]
+        ids = self.op_ids.clone()
+        r_psi = env.operator_reward(ids, atoms=atoms)
+        success = env.effects_hold(ids, atoms)
+        self.t += 1
+        terminated = success if cfg.terminate_on_success else torch.zeros_like(success)
+        truncated = (self.t >= cfg.horizon) & ~terminated
+        reward = r_psi - 1.0 if cfg.reward_mode is RewardMode.ABSORBING else r_psi
+        final_obs = self.extract(ids)
+        obs = final_obs
+        done = terminated | truncated
+        if cfg.autoreset and bool(done.any()):
+            self._reset_envs(done)
+            obs = self.extract(self.op_ids)
+        return StepResult(
+            obs,
+            reward,
+            terminated,
+            truncated,
+            {
+                "final_obs": final_obs,
+                "success": success,
+                "r_psi": r_psi,
+                "ground_op": ids,
+                "instance": self._instance_of[ids],
+            },
+        )
+
+    def close(self) -> None:
+        if isinstance(self.approach, MotionApproach):
+            self.approach.close()
+        self.env.close()
+
+    def register_instances(self, buffer: Any) -> None:
+        """Register this env's ground instances in a replay buffer so `info["instance"]` ids
+        agree with `buffer.instances` (league_ms.skills.replay_buffer); raises if they cannot."""
+        for i, label in enumerate(self.instance_labels):
+            got = buffer.instance_id(label)
+            if got != i:
+                raise SkillEnvError(
+                    f"replay buffer {getattr(buffer, 'operator', '')!r} has instance {label} at "
+                    f"{got}, this SkillEnv tags it {i}; register instances before other labels"
+                )
+
+    # ---------------------------------------------------------------------------------- resets
+
+    def _reset_envs(self, mask: torch.Tensor, rows: torch.Tensor | None = None) -> None:
+        idx = mask.nonzero()[:, 0]
+        k = len(idx)
+        if rows is None:
+            rows = torch.randint(len(self.pool), (k,), generator=self.generator)
+        rows = rows.to(self.device)
+        self.env.set_state_dict(_gather(self._states, rows), idx)
+        self.entry[idx] = rows
+        self.op_ids[idx] = self._entry_ops[rows]
+        self.t[idx] = 0
+        self.approach_reached[idx] = True
+        if self.approach is not None:
+            need = torch.zeros_like(mask)
+            need[idx] = ~self._entry_approached[rows]
+            if bool(need.any()):
+                reached = self.approach(self.env, self.op_ids, need)
+                self.approach_reached = torch.where(need, reached, self.approach_reached)
+
+
+def _gather(tree: Any, rows: torch.Tensor) -> Any:
+    if isinstance(tree, dict):
+        return {k: _gather(v, rows) for k, v in tree.items()}
+    return tree[rows]
+
+
+# ------------------------------------------------------------------------------------------
+# Construction: task envs, CPU workers, vector envs
+
+
+@dataclass
+class SkillEnvSpec:
+    """Everything a process needs to build a SkillEnv (picklable, for CPU worker processes)."""
+
+    pool: StartStatePool
+    """Start states (their task decides the env unless `env_id` is given)."""
+    skill: SkillEnvConfig = field(default_factory=SkillEnvConfig)
+    env_id: str = "StackAtTarget-v0"
+    """Registered gymnasium id of the LeagueTaskEnv."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra constructor arguments of the task env (goal, config, ...)."""
+    sim_backend: str = "cpu"
+    """"cpu" (one env per process) or "physx_cuda" (many envs in one process)."""
+
+
+def make_task_env(
+    env_id: str, num_envs: int = 1, sim_backend: str = "cpu", **kwargs: Any
+) -> LeagueTaskEnv:
+    """The unwrapped task env for skill training: no observations of its own, no reward, no
+    rendering, 5-DoF control (the SkillEnv computes observation, reward and time limit)."""
+    importlib.import_module("tasks")  # registers the task envs (also inside worker processes)
+    opts: dict[str, Any] = {
+        "obs_mode": "none",
+        "reward_mode": "none",
+        "render_backend": "none",
+        "control_mode": control.FIVE_DOF_CONTROL_MODE,
+    }
+    opts.update(kwargs)
+    env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, **opts).unwrapped
+    if not isinstance(env, LeagueTaskEnv):
+        raise SkillEnvError(f"{env_id} is a {type(env).__name__}, not a LeagueTaskEnv")
+    return env
+
+
+def make_skill_env(spec: SkillEnvSpec, num_envs: int = 1, seed: int = 0) -> SkillEnv:
+    """A SkillEnv over a fresh task env (num_envs > 1 needs a GPU sim_backend)."""
+    env = make_task_env(spec.env_id, num_envs, spec.sim_backend, **spec.env_kwargs)
+    try:
+        spec.pool.check_env(env)
+    except StartStateError as e:
+        env.close()
+        raise SkillEnvError(str(e)) from e
+    return SkillEnv(env, spec.pool, spec.skill, seed=seed)
+
+
+class SkillGymEnv(gym.Env):
+    """One CPU SkillEnv (num_envs=1) as a numpy `gymnasium.Env`, for AsyncVectorEnv workers.
+
+    Auto-reset is left to the vector env; `info` carries success and R_psi of the step.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(self, spec: SkillEnvSpec) -> None:
+        skill = SkillEnvConfig(**{**spec.skill.__dict__, "autoreset": False})
+        self.inner = make_skill_env(
+            SkillEnvSpec(spec.pool, skill, spec.env_id, spec.env_kwargs, "cpu"), 1
+        )
+        d = self.inner.obs_dim
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.inner.act_dim,), np.float32)
+
+    @property
+    def layout(self) -> ObservationLayout:
+        return self.inner.layout
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(2**31))
+        return self.inner.reset(seed)[0].cpu().numpy(), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        r = self.inner.step(torch.as_tensor(action, dtype=torch.float32).reshape(1, -1))
+        info = {
+            "success": bool(r.info["success"][0]),
+            "r_psi": float(r.info["r_psi"][0]),
+            "instance": int(r.info["instance"][0]),
+        }
+        return (
+            r.obs[0].cpu().numpy(),
+            float(r.reward[0]),
+            bool(r.terminated[0]),
+            bool(r.truncated[0]),
+            info,
+        )
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def make_skill_vec_env(
+    spec: SkillEnvSpec, workers: int = 2, asynchronous: bool = True
+) -> GymVectorAdapter:
+    """CPU training env: `workers` processes with one SkillGymEnv each, as a BatchedEnv.
+
+    Workers start with the forkserver method and import the task modules themselves; each gets
+    a copy of the pool. `asynchronous=False` runs them in this process (tests, debugging).
+    """
+    fns = [functools.partial(SkillGymEnv, spec) for _ in range(workers)]
+    return make_gym_vector_env(fns, "cpu", asynchronous, "forkserver" if asynchronous else None)
