@@ -365,6 +365,8 @@ class LeagueTaskEnv(BaseEnv):
         self._base_q_inv = q * torch.tensor([1.0, -1.0, -1.0, -1.0], device=dev)
         self._base_rotated = not torch.allclose(q, torch.tensor([1.0, 0, 0, 0], device=dev))
         n = self.num_envs
+        self._grasp_stale = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._grasp_known = torch.zeros((n, len(self.objects)), dtype=torch.bool, device=dev)
         self.plan_ops = torch.zeros((n, self.config.max_plan_len), dtype=torch.long, device=dev)
         self.plan_len = torch.ones(n, dtype=torch.long, device=dev)
         self.plan_stage = torch.zeros(n, dtype=torch.long, device=dev)
@@ -429,10 +431,13 @@ class LeagueTaskEnv(BaseEnv):
             self.agent.robot.set_pose(ROBOT_BASE_POSE)
             self._initialize_task(env_idx, options)
         self.plan_stage[env_idx] = 0
+        self._grasp_known[env_idx] = False  # episodes start with an open, empty gripper
+        self._grasp_stale[env_idx] = True
         self._plan_pending = env_idx.clone()
         self._invalidate()
 
     def _after_control_step(self) -> None:
+        self._grasp_stale[:] = False  # contacts are fresh again
         self._invalidate()
 
     def _step_action(self, action: Any) -> Any:
@@ -495,7 +500,11 @@ class LeagueTaskEnv(BaseEnv):
         tcp = self._to_base_frame(self.agent.tcp.pose.raw_pose)
         qpos = self.agent.robot.get_qpos()
         opening = (qpos[:, -2:].sum(-1) / 0.08).clamp(0.0, 1.0)
-        s = StepState(pose, tcp, opening, self._object_grasped(), self._step_state_extra(pose))
+        grasped = self._object_grasped()
+        # Contact forces come from the last physics step, so right after a reset or a state
+        # restore they describe the old state; use the flags known for the new one instead.
+        grasped = torch.where(self._grasp_stale[:, None], self._grasp_known, grasped)
+        s = StepState(pose, tcp, opening, grasped, self._step_state_extra(pose))
         self._state_cache = (self._cache_version, s)
         return s
 
@@ -730,6 +739,7 @@ class LeagueTaskEnv(BaseEnv):
             "plan_ops": self.plan_ops.clone(),
             "plan_len": self.plan_len.clone(),
             "plan_stage": self.plan_stage.clone(),
+            "grasped": self.step_state().grasped.clone(),
             **{k: v.clone() for k, v in self._task_state().items()},
         }
         if env_idx is not None:
@@ -764,6 +774,9 @@ class LeagueTaskEnv(BaseEnv):
             self.plan_ops[idx] = task["plan_ops"].to(self.device)
             self.plan_len[idx] = task["plan_len"].to(self.device)
             self.plan_stage[idx] = task["plan_stage"].to(self.device)
+            if "grasped" in task:
+                self._grasp_known[idx] = task["grasped"].to(self.device)
+                self._grasp_stale[idx] = True
             self._set_task_state(task, idx)
         self._invalidate()
 

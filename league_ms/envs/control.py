@@ -46,10 +46,12 @@ GRIPPER_CLOSED = -1.0
 
 
 def five_dof_action_space(num_envs: int) -> tuple[spaces.Box, spaces.Box]:
-    """(batched, single) Box spaces in [-1, 1]; batched has a leading num_envs dimension."""
+    """(env, single) Box spaces in [-1, 1], following ManiSkill: the env space is the single
+    space when num_envs == 1 and gains a leading num_envs dimension otherwise."""
     single = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-    batched = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM), np.float32)
-    return batched, single
+    if num_envs == 1:
+        return single, single
+    return spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM), np.float32), single
 
 
 def five_dof_to_ee_delta_pose(action: torch.Tensor) -> torch.Tensor:

@@ -154,7 +154,7 @@ class WaypointSkill:
 
     def _rise(self, s: StepState) -> torch.Tensor:
         p = self.controller_target()[0].clone()
-        p[:, 2] = torch.maximum(p[:, 2], torch.full_like(p[:, 2], self.cfg.safe_height))
+        p[:, 2] = p[:, 2].clamp(min=self.cfg.safe_height)
         return p
 
 
@@ -215,7 +215,7 @@ class PlaceOnSupport(WaypointSkill):
         z = torch.tensor([0.0, 0.0, 1.0], device=obj.device)
         _, ctrl_yaw = self.controller_target()
         carry = rest + offset
-        carry[:, 2] = torch.maximum(carry[:, 2] + c.approach_height, torch.tensor(c.safe_height))
+        carry[:, 2] = (carry[:, 2] + c.approach_height).clamp(min=c.safe_height)
         open_, closed = control.GRIPPER_OPEN, control.GRIPPER_CLOSED
         return [
             Phase(self._rise(s), ctrl_yaw, closed, 0.02, yaw_tol=_ANY),
@@ -263,7 +263,7 @@ class SideInsert(WaypointSkill):
         offset = tcp_p - centre  # grasp offset, re-measured every step (closed loop)
         pre = mouth - (L + self.standoff) * a + offset
         high = pre.clone()
-        high[:, 2] = torch.maximum(high[:, 2] + 0.05, torch.tensor(c.safe_height))
+        high[:, 2] = (high[:, 2] + 0.05).clamp(min=c.safe_height)
         inside = mouth + (self.depth - L) * a + offset
         open_, closed = control.GRIPPER_OPEN, control.GRIPPER_CLOSED
         _, ctrl_yaw = self.controller_target()

@@ -1,0 +1,116 @@
+"""PegInHole: resets over 20 seeds, hole geometry, plans, scripted insertion for every goal."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch
+
+import tasks  # noqa: F401  (registers the envs)
+from league_ms.envs.geometry import local_x_axis
+from tests.tasks.helpers import run_oracle_plan
+
+INITIAL = {"HandEmpty()", "OnTable(peg1)", "OnTable(peg2)", "IsClear(hole1)", "IsClear(hole2)"}
+PLAN_LENGTHS = {"train": 4, "test_swapped": 4, "test_peg1_hole2": 2}
+HOLD = torch.tensor([[0.0, 0.0, 0.0, 0.0, 1.0]])
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gym.make("PegInHole-v0", obs_mode="state", render_backend="none")
+    yield e
+    e.close()
+
+
+def test_resets_over_20_seeds(env) -> None:
+    u = env.unwrapped
+    cfg = u.config
+    lo, hi = torch.tensor(cfg.peg_xy_low), torch.tensor(cfg.peg_xy_high)
+    for seed in range(20):
+        env.reset(seed=seed)
+        pegs = torch.stack([p.pose.p[0] for p in u.pegs])
+        for k in range(2):
+            assert torch.all(pegs[k, :2] >= lo) and torch.all(pegs[k, :2] <= hi), f"seed {seed}"
+        torch.testing.assert_close(
+            pegs[:, 2], torch.full((2,), cfg.peg_half_width), atol=1e-4, rtol=0
+        )
+        block = u.block.pose.p[0]
+        assert torch.all(block[:2] >= torch.tensor(cfg.block_xy_low) - 1e-6)
+        assert torch.all(block[:2] <= torch.tensor(cfg.block_xy_high) + 1e-6)
+        # no interpenetration: pegs apart, pegs (even their ends) in front of the block face
+        assert torch.linalg.norm(pegs[0, :2] - pegs[1, :2]) >= cfg.peg_separation
+        feats = u.object_features()
+        face_x = min(feats["hole1"][0, 0].item(), feats["hole2"][0, 0].item())
+        for name in ("peg1", "peg2"):
+            axis = local_x_axis(feats[name][0, 3:7])
+            tip_x = feats[name][0, 0] + cfg.peg_half_length * axis[0].abs() + cfg.peg_half_width
+            assert tip_x < face_x - 0.02, f"seed {seed}: {name} reaches the block"
+        for _ in range(5):
+            env.step(HOLD)
+        moved = torch.stack([p.pose.p[0] for p in u.pegs]) - pegs
+        assert moved.abs().max() < 1e-3, f"seed {seed}: pegs moved by {moved}"
+        assert {str(a) for a in u.symbolic_state(0)} == INITIAL
+        assert len(u.oracle_plan(0)) == 4
+
+
+def test_hole_features_describe_the_block(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    f = u.object_features()
+    cfg = u.config
+    layout = u.feature_layout("hole1")
+    half = f["hole1"][0, layout.slice("half_size")].item()
+    assert half - cfg.peg_half_width == pytest.approx(cfg.hole_clearance)
+    assert f["hole1"][0, layout.slice("depth")].item() == pytest.approx(cfg.hole_depth)
+    for name in ("hole1", "hole2"):
+        assert f[name][0, 2].item() == pytest.approx(cfg.hole_height, abs=1e-5)
+    gap = torch.linalg.norm(f["hole1"][0, :3] - f["hole2"][0, :3]).item()
+    assert gap == pytest.approx(cfg.hole_spacing, abs=1e-5)
+    # hole1 is on the robot's right (-y side of the block)
+    block_y = u.block.pose.p[0, 1].item()
+    assert f["hole1"][0, 1].item() < block_y < f["hole2"][0, 1].item()
+
+
+@pytest.mark.parametrize("goal", ["train", "test_swapped", "test_peg1_hole2"])
+def test_scripted_plan_reaches_goal(goal: str) -> None:
+    e = gym.make("PegInHole-v0", obs_mode="state", render_backend="none", goal=goal)
+    try:
+        e.reset(seed=0)
+        u = e.unwrapped
+        assert len(u.oracle_plan(0)) == PLAN_LENGTHS[goal]
+        result = run_oracle_plan(e)
+        assert bool(result.success.all()) and result.task_progress.item() == 1.0
+        state = {str(a) for a in u.symbolic_state(0)}
+        assert {str(a) for a in u.goal} <= state
+        # the pegs stay in their holes once released
+        for _ in range(20):
+            *_, info = e.step(torch.tensor([[0.0, 0.0, 0.3, 0.0, 1.0]]))
+        assert bool(info["success"].all())
+    finally:
+        e.close()
+
+
+@pytest.fixture(scope="module")
+def goal_envs():
+    envs: dict[str, gym.Env] = {}
+
+    def get(goal: str) -> gym.Env:
+        if goal not in envs:
+            envs[goal] = gym.make(
+                "PegInHole-v0", obs_mode="state", render_backend="none", goal=goal
+            )
+        return envs[goal]
+
+    yield get
+    for e in envs.values():
+        e.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("goal", ["train", "test_swapped", "test_peg1_hole2"])
+@pytest.mark.parametrize("seed", range(1, 20))
+def test_scripted_plan_every_seed(goal_envs, goal: str, seed: int) -> None:
+    e = goal_envs(goal)
+    e.reset(seed=seed)
+    result = run_oracle_plan(e)
+    assert bool(result.success.all()) and result.task_progress.item() == 1.0
