@@ -383,7 +383,7 @@ def train_ppo(
     bar.close()
     checkpoint()
     final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, {})
-    return TrainResult(final=final, curve=curve, stopped_early=stopped)
+    return TrainResult(final, curve, stopped, learner=agent)
 
 
 def _progress(

@@ -168,7 +168,7 @@ class ReplayBuffer:
         self.ptr = int(state["ptr"])
         self.size = size
         self.instances = list(state["instances"])
-        self.generator.set_state(state["generator"])
+        self.generator.set_state(state["generator"].cpu())
 
 
 class OperatorBuffers:

@@ -347,7 +347,7 @@ def train_sac(
     bar.close()
     checkpoint()
     final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, losses)
-    return TrainResult(final=final, curve=curve, stopped_early=stopped)
+    return TrainResult(final, curve, stopped, learner=agent, buffer=buffer)
 
 
 def _progress(

@@ -144,7 +144,7 @@ class PointReach:
         self.vel = state["vel"].to(self.device)
         self.goal = state["goal"].to(self.device)
         self.t = state["t"].to(self.device)
-        self.generator.set_state(state["generator"])
+        self.generator.set_state(state["generator"].cpu())
 
     def greedy_action(self) -> torch.Tensor:
         """The obvious controller (head for the goal); a reference for what "solved" means."""

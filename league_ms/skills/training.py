@@ -48,10 +48,16 @@ class TrainProgress:
 
 @dataclass
 class TrainResult:
+    """What a training call returns: the last report, all reports, and the trained objects."""
+
     final: TrainProgress
     curve: list[TrainProgress]
     stopped_early: bool
     """True when the callback asked to stop before `total_steps`."""
+    learner: Any = None
+    """The SAC / PPO learner that was trained (the one passed in, or the one created)."""
+    buffer: Any = None
+    """SAC's replay buffer (the one passed in, or the one created); None for PPO."""
 
 
 # Called after each report; returning True stops training (e.g. a success threshold was hit).

@@ -178,7 +178,8 @@ def test_resumed_training_matches_an_uninterrupted_run(tmp_path: Path) -> None:
 def test_resume_with_another_config_is_refused(tmp_path: Path) -> None:
     cfg = SACConfig(**{**FAST.__dict__, "learning_starts": 100, "hidden": (16,)})
     ckpt = tmp_path / "run.ckpt"
-    train_sac(_env(4), cfg, 200, progress=False, checkpoint_path=ckpt)
+    first = train_sac(_env(4), cfg, 200, progress=False, checkpoint_path=ckpt)
+    assert isinstance(first.learner, SAC) and len(first.buffer) == 200  # created by train_sac
     other = SACConfig(**{**cfg.__dict__, "gamma": 0.5})
     with pytest.raises(CheckpointError, match=r"run\.ckpt.*gamma: saved 0.8 vs now 0.5"):
         train_sac(_env(4), other, 200, progress=False, resume_from=ckpt)
