@@ -142,12 +142,15 @@ class PegInHoleEnv(LeagueTaskEnv):
         )
         self._grasp = GraspDetector(self.agent, self.pegs)
         dev = self.device
-        self._peg_ids = torch.tensor(
-            [self.object_index["peg1"], self.object_index["peg2"]], device=dev
-        )
-        self._hole_ids = torch.tensor(
-            [self.object_index["hole1"], self.object_index["hole2"]], device=dev
-        )
+        self._peg_cols = [self.object_index["peg1"], self.object_index["peg2"]]
+        self._hole_cols = [self.object_index["hole1"], self.object_index["hole2"]]
+        self._peg_ids = torch.tensor(self._peg_cols, device=dev)
+        self._hole_ids = torch.tensor(self._hole_cols, device=dev)
+        # object index -> position among the pegs / among the holes ([N, peg, hole] relations)
+        self._peg_slot = torch.zeros(len(self.objects), dtype=torch.long, device=dev)
+        self._peg_slot[self._peg_ids] = torch.arange(2, device=dev)
+        self._hole_slot = torch.zeros(len(self.objects), dtype=torch.long, device=dev)
+        self._hole_slot[self._hole_ids] = torch.arange(2, device=dev)
         # hole1 is the hole at -y in the block frame (the robot's right), hole2 at +y
         self._mouths = torch.tensor(self.geometry.hole_mouths(), device=dev)  # [2, 3]
         self._hole_half = hole_half
@@ -189,8 +192,8 @@ class PegInHoleEnv(LeagueTaskEnv):
         mouths = block[:, None, :3] + quat_apply(q, self._mouths[None].expand(n, 2, 3))
         poses = [None] * len(self.objects)
         for k in range(2):
-            poses[self._peg_ids[k]] = self.pegs[k].pose.raw_pose
-            poses[self._hole_ids[k]] = torch.cat([mouths[:, k], q[:, k]], -1)
+            poses[self._peg_cols[k]] = self.pegs[k].pose.raw_pose
+            poses[self._hole_cols[k]] = torch.cat([mouths[:, k], q[:, k]], -1)
         return torch.stack(poses, dim=1)
 
     def _object_grasped(self) -> torch.Tensor:
@@ -244,23 +247,6 @@ class PegInHoleEnv(LeagueTaskEnv):
     def _pair(self, s: StepState, key: str, p: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
         """Look up a [N, peg, hole] relation for object indices p, h ([B, K]) -> [N, K]."""
         return s.extra[key][s.env_arange, self._peg_slot[p], self._hole_slot[h]]
-
-    @property
-    def _peg_slot(self) -> torch.Tensor:
-        return self._slots("_peg_slot_t", self._peg_ids)
-
-    @property
-    def _hole_slot(self) -> torch.Tensor:
-        return self._slots("_hole_slot_t", self._hole_ids)
-
-    def _slots(self, attr: str, ids: torch.Tensor) -> torch.Tensor:
-        """Object index -> position among the pegs (or holes); -1 would be a wrong-type object."""
-        t = getattr(self, attr, None)
-        if t is None:
-            t = torch.zeros(len(self.objects), dtype=torch.long, device=self.device)
-            t[ids] = torch.arange(len(ids), device=self.device)
-            setattr(self, attr, t)
-        return t
 
     # ----------------------------------------------------------------------------------------
     # Predicates

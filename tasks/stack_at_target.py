@@ -113,9 +113,9 @@ class StackAtTargetEnv(LeagueTaskEnv):
         n, dev = self.num_envs, self.device
         self.target_pos = torch.zeros((n, 3), device=dev)
         self.spot_pos = torch.zeros((n, 3), device=dev)
-        self._cube_ids = torch.tensor(
-            [self.object_index["cube1"], self.object_index["cube2"]], device=dev
-        )
+        self._cube_cols = [self.object_index["cube1"], self.object_index["cube2"]]
+        self._cube_ids = torch.tensor(self._cube_cols, device=dev)
+        self._two = torch.arange(2, device=dev)
         self._target_id = self.object_index["target"]
         self._table_id = self.object_index["table"]
         kinds = torch.zeros(len(self.objects), dtype=torch.long)  # 0 cube, 1 target, 2 table
@@ -151,6 +151,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         self._sync_marker(env_idx)
 
     def _sync_marker(self, env_idx: torch.Tensor) -> None:
+        """Mirror target_pos onto the visual marker (called where the reset mask is env_idx)."""
         if self.target_marker is not None:
             p = self.target_pos[env_idx] + torch.tensor([0, 0, 0.001], device=self.device)
             self.target_marker.set_pose(Pose.create_from_pq(p=p))
@@ -170,8 +171,8 @@ class StackAtTargetEnv(LeagueTaskEnv):
         n = self.num_envs
         unit = torch.tensor([1.0, 0, 0, 0], device=self.device).expand(n, 4)
         poses = [None] * len(self.objects)
-        poses[self._cube_ids[0]] = self.cubes[0].pose.raw_pose
-        poses[self._cube_ids[1]] = self.cubes[1].pose.raw_pose
+        poses[self._cube_cols[0]] = self.cubes[0].pose.raw_pose
+        poses[self._cube_cols[1]] = self.cubes[1].pose.raw_pose
         poses[self._target_id] = torch.cat([self.target_pos, unit], -1)
         poses[self._table_id] = torch.cat([self.spot_pos, unit], -1)
         return torch.stack(poses, dim=1)
@@ -201,7 +202,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         on_cube = (dxy <= cfg.stack_xy_tolerance) & ((rel[..., 2] - 2 * h).abs() < 0.01)
         is_cube = self._kind == 0
         on_rows = on_cube & is_cube[None, None, :]
-        on_rows[:, torch.arange(2), ci] = False  # a cube is never on itself
+        on_rows[:, self._two, ci] = False  # a cube is never on itself
         on_rows[:, :, self._target_id] = on_target
         on_rows[:, :, self._table_id] = on_table
         on = torch.zeros((p.shape[0], p.shape[1], p.shape[1]), dtype=torch.bool, device=p.device)

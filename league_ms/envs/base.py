@@ -74,6 +74,22 @@ REST_QPOS = np.array(
 """Panda rest configuration (ManiSkill's `rest` keyframe); TCP pointing down, fingers open."""
 
 
+def task_progress(
+    stage: torch.Tensor, stage_reward: torch.Tensor, plan_len: torch.Tensor
+) -> torch.Tensor:
+    """Task progress (paper Sec. IV-B), the one definition every method reports.
+
+    (completed plan operators + R_psi of the operator being executed) / plan length, in [0, 1]:
+    the summed rewards of the plan's stages, normalised. `stage` counts the plan operators whose
+    effects were reached in order; once stage == plan_len the progress is 1. Plan-free methods
+    are scored along the env's oracle plan. An empty plan (goal true at the start) gives 1.
+    """
+    length = plan_len.clamp(min=1).to(stage_reward.dtype)
+    r = torch.where(stage >= plan_len, torch.zeros_like(stage_reward), stage_reward)
+    progress = (stage.to(stage_reward.dtype) + r) / length
+    return torch.where(plan_len > 0, progress.clamp(0.0, 1.0), torch.ones_like(progress))
+
+
 class TaskDefinitionError(ValueError):
     """A task's PDDL files and its Python bindings disagree (missing classifier, object, ...)."""
 
@@ -425,7 +441,7 @@ class LeagueTaskEnv(BaseEnv):
             noise = self._batched_episode_rng[env_idx].normal(
                 0, self.config.robot_init_qpos_noise, len(REST_QPOS)
             )
-            qpos = torch.as_tensor(REST_QPOS[None] + noise, dtype=torch.float32)
+            qpos = torch.as_tensor(REST_QPOS[None] + noise, dtype=torch.float32, device=self.device)
             qpos[:, -2:] = 0.04
             self.agent.reset(qpos)
             self.agent.robot.set_pose(ROBOT_BASE_POSE)
@@ -678,10 +694,8 @@ class LeagueTaskEnv(BaseEnv):
     def evaluate(self) -> dict[str, torch.Tensor]:
         """Atoms once per step, goal success, oracle-plan stage advance and task progress.
 
-        task_progress = (stage + R_psi(x, plan[stage])) / len(plan): the achieved rewards of the
-        plan's skills normalised to [0, 1] (paper Sec. IV-B); `stage` counts plan operators
-        whose effects have been reached in order and never goes back. 1.0 once the last
-        operator's effects have held. Empty plans (goal already true) give progress 1.
+        info["task_progress"] is `task_progress(stage, R_psi(x, plan[stage]), len(plan))`; the
+        stage advances when the current plan operator's effects hold and never goes back.
         """
         atoms = self.current_atoms()
         if self._plan_pending is not None:
@@ -698,10 +712,8 @@ class LeagueTaskEnv(BaseEnv):
         cur = self.plan_ops.gather(
             1, self.plan_stage.clamp(max=self.config.max_plan_len - 1)[:, None]
         )[:, 0]
-        r_cur = torch.where(done, 0.0, self._operator_reward_ids(cur, atoms))
-        progress = torch.where(
-            length > 0, (self.plan_stage.float() + r_cur) / length.clamp(min=1).float(), 1.0
-        )
+        r_cur = self._operator_reward_ids(cur, atoms)
+        progress = task_progress(self.plan_stage, r_cur, length)
         return {
             "success": success,
             "atoms": atoms,
@@ -747,28 +759,17 @@ class LeagueTaskEnv(BaseEnv):
         return state
 
     def set_state_dict(self, state: dict, env_idx: torch.Tensor | None = None) -> None:
-        """Restore envs env_idx (all if None) from a state with batch = len(env_idx)."""
-        sim = {k: v for k, v in state.items() if k in ("actors", "articulations")}
-        super().set_state_dict(sim, env_idx)
+        """Restore envs env_idx (all if None) from a state with batch = len(env_idx).
+
+        Task state goes first, under a reset mask of env_idx (so task setters see the same batch
+        as in `_initialize_task`); the simulator state follows, and BaseEnv then pushes all
+        pose changes to the GPU buffers in one go.
+        """
         idx = (
             torch.arange(self.num_envs, device=self.device)
             if env_idx is None
             else torch.as_tensor(env_idx, device=self.device)
         )
-        target = state.get("controller", {}).get("arm", {}).get("target_pose")
-        arm = (
-            self.agent.controller.controllers["arm"]
-            if hasattr(self.agent.controller, "controllers")
-            else None
-        )
-        if (
-            target is not None
-            and arm is not None
-            and getattr(arm, "_target_pose", None) is not None
-        ):
-            raw = arm._target_pose.raw_pose.clone()
-            raw[idx] = target.to(self.device)
-            arm._target_pose = Pose.create(raw)
         task = state.get("task")
         if task is not None:
             self.plan_ops[idx] = task["plan_ops"].to(self.device)
@@ -777,7 +778,21 @@ class LeagueTaskEnv(BaseEnv):
             if "grasped" in task:
                 self._grasp_known[idx] = task["grasped"].to(self.device)
                 self._grasp_stale[idx] = True
-            self._set_task_state(task, idx)
+            mask = self.scene._reset_mask.clone()
+            self.scene._reset_mask[:] = False
+            self.scene._reset_mask[idx] = True
+            try:
+                self._set_task_state(task, idx)
+            finally:
+                self.scene._reset_mask = mask
+        sim = {k: v for k, v in state.items() if k in ("actors", "articulations")}
+        super().set_state_dict(sim, env_idx)
+        target = state.get("controller", {}).get("arm", {}).get("target_pose")
+        arm = getattr(self.agent.controller, "controllers", {}).get("arm")
+        if target is not None and getattr(arm, "_target_pose", None) is not None:
+            raw = arm._target_pose.raw_pose.clone()
+            raw[idx] = target.to(self.device)
+            arm._target_pose = Pose.create(raw)
         self._invalidate()
 
 

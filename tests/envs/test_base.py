@@ -15,6 +15,7 @@ from league_ms.envs.base import (
     classifier,
     load_task_symbols,
     operator_reward,
+    task_progress,
 )
 from league_ms.envs.grasp import GraspDetector
 from league_ms.symbolic.parse import parse
@@ -233,3 +234,12 @@ def test_same_seed_same_actions_same_trajectory(env) -> None:
 def _atom(u, predicate: str, *objects: str):
     pred = next(p for p in u.predicates if p.name == predicate)
     return pred(*(u.objects[u.object_index[o]] for o in objects))
+
+
+def test_task_progress_definition() -> None:
+    stage = torch.tensor([0, 2, 4, 0, 1])
+    reward = torch.tensor([0.5, 1.0, 0.3, 0.7, 0.0])
+    length = torch.tensor([4, 4, 4, 0, 2])
+    torch.testing.assert_close(
+        task_progress(stage, reward, length), torch.tensor([0.125, 0.75, 1.0, 1.0, 0.5])
+    )
