@@ -403,7 +403,8 @@ class LeagueTaskEnv(BaseEnv):
         return self.symbols.problems[self.goal_name].goal
 
     def set_goal(self, goal_name: str) -> None:
-        """Switch the task goal; takes effect (oracle plan, success) from the next reset."""
+        """Switch the task goal: `success` follows at once, the oracle plan (and so the task
+        progress) from each env's next reset."""
         if goal_name not in self.symbols.problems:
             raise TaskDefinitionError(f"unknown goal {goal_name!r}; goals: {list(self.goal_names)}")
         self.goal_name = goal_name
@@ -593,6 +594,20 @@ class LeagueTaskEnv(BaseEnv):
             )
         return ids
 
+    def operator_args(
+        self, op: GroundOperator | Sequence[GroundOperator] | torch.Tensor
+    ) -> torch.Tensor:
+        """[N, max_arity] object indices (into self.objects) of each env's ground operator;
+        columns past an operator's arity are 0 padding."""
+        return self._op_args[self.ground_operator_ids(op)]
+
+    def goal_holds(
+        self, atoms: torch.Tensor | None = None, goal_name: str | None = None
+    ) -> torch.Tensor:
+        """bool [N]: every atom of the goal (default: the env's goal) holds."""
+        atoms = self.current_atoms() if atoms is None else atoms
+        return (atoms | ~self._goal_masks[goal_name or self.goal_name]).all(-1)
+
     def _op_id(self, op: GroundOperator) -> int:
         try:
             return self.ground_operator_index[op]
@@ -700,7 +715,7 @@ class LeagueTaskEnv(BaseEnv):
         atoms = self.current_atoms()
         if self._plan_pending is not None:
             self._plan_pending_envs(atoms)
-        success = (atoms | ~self._goal_masks[self.goal_name]).all(-1)
+        success = self.goal_holds(atoms)
         length = self.plan_len
         done = self.plan_stage >= length
         cur = self.plan_ops.gather(

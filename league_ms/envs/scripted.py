@@ -335,7 +335,7 @@ def execute_plan(
         skill = skills[op.name]
         skill.reset()
         ids = base.ground_operator_ids(op)
-        args = base._op_args[ids]
+        args = base.operator_args(ids)
         atoms = base.current_atoms()
         pre_mask = base.atom_index.mask(op.preconditions).to(base.device)
         pre = (atoms | ~pre_mask).all(-1)
@@ -359,8 +359,7 @@ def execute_plan(
                 torch.stack(progress),
             )
         )
-    atoms = base.current_atoms()
-    success = (atoms | ~base._goal_masks[base.goal_name]).all(-1)
+    success = base.goal_holds()
     final_progress = info["task_progress"] if info else torch.zeros(base.num_envs)
     return PlanExecution(outcomes, success, final_progress)
 

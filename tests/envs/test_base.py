@@ -34,7 +34,7 @@ def _scripted_steps(env, op, n: int) -> dict:
     u = env.unwrapped
     skill = u.scripted_skills()[op.name]
     skill.reset()
-    args = u._op_args[u.ground_operator_ids(op)]
+    args = u.operator_args(op)
     info = {}
     for _ in range(n):
         *_, info = env.step(skill.act(args))
@@ -118,7 +118,7 @@ def test_reward_is_one_exactly_when_effects_hold(env) -> None:
     pick = u.oracle_plan(0)[0]
     skill = u.scripted_skills()[pick.name]
     skill.reset()
-    args = u._op_args[u.ground_operator_ids(pick)]
+    args = u.operator_args(pick)
     seen_done = False
     for _ in range(60):
         *_, info = env.step(skill.act(args))
