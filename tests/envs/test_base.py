@@ -243,3 +243,17 @@ def test_task_progress_definition() -> None:
     torch.testing.assert_close(
         task_progress(stage, reward, length), torch.tensor([0.125, 0.75, 1.0, 1.0, 0.5])
     )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["StackAtTarget-v0", "PegInHole-v0"])
+def test_cameras_render_when_a_render_device_exists(env_id: str) -> None:
+    e = gym.make(env_id, obs_mode="rgb", render_mode="rgb_array", render_backend="cpu")
+    try:
+        obs, _ = e.reset(seed=0)
+        rgb = obs["sensor_data"]["base_camera"]["rgb"]
+        assert rgb.shape == (1, 128, 128, 3) and rgb.float().std() > 1.0
+        frame = e.render()
+        assert frame.shape == (1, 512, 512, 3) and frame.float().std() > 1.0
+    finally:
+        e.close()
