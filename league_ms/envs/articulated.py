@@ -63,15 +63,17 @@ class DrawerCabinetGeometry:
     """Carcass half extent along x (the drawer's sliding axis)."""
     half_width: float = 0.13
     """Carcass half extent along y."""
-    height: float = 0.072
-    """Carcass height (its top plate's upper face, m above the table)."""
-    plate: float = 0.01
+    height: float = 0.055
+    """Carcass height (m above the table). Low on purpose: the Panda's palm is only 3.4 cm
+    above its TCP and about 20 cm long, and it must pass over the carcass while the fingers
+    hold the handle or an object on the tray floor."""
+    plate: float = 0.006
     """Thickness of the carcass plates."""
     tray_depth: float = 0.12
     """Inner depth of the tray along the sliding axis."""
     tray_width: float = 0.2
     """Inner width of the tray along y."""
-    tray_wall_height: float = 0.04
+    tray_wall_height: float = 0.03
     """Height of the tray walls above its floor."""
     tray_wall: float = 0.006
     """Thickness of the tray's back and side walls."""
@@ -81,12 +83,15 @@ class DrawerCabinetGeometry:
     """Thickness of the drawer front (the tray's -x wall)."""
     floor_gap: float = 0.002
     """Gap between the carcass bottom plate and the tray floor."""
-    handle_standoff: float = 0.03
-    """Length of the handle posts: the gap between the drawer front and the bar."""
+    handle_standoff: float = 0.05
+    """Length of the handle posts: the gap between the drawer front and the bar. A Panda finger
+    is 2.8 cm thick, so the one that goes behind the bar needs this much room."""
     handle_bar: float = 0.012
     """Side of the handle bar's square cross-section."""
     handle_length: float = 0.1
     """Length of the handle bar along y."""
+    handle_height: float = 0.03
+    """Height of the bar's centre above the table (on the drawer front)."""
     travel: float = 0.14
     """Joint range of the drawer: extension from 0 (closed) to `travel` (fully open)."""
     damping: float = 5.0
@@ -106,10 +111,16 @@ class DrawerCabinetGeometry:
                 f"tray width {self.tray_width} + walls does not fit the carcass half width "
                 f"{self.half_width} - plate {self.plate}"
             )
-        if self.tray_top > self.height - self.plate:
+        if self.tray_top > self.height - self.plate - 0.002:
             raise GeometryError(
                 f"tray top {self.tray_top:.3f} m reaches the carcass top plate at "
                 f"{self.height - self.plate:.3f} m"
+            )
+        b = self.handle_bar / 2
+        if not self.floor_bottom + b <= self.handle_height <= self.tray_top - b:
+            raise GeometryError(
+                f"handle bar at {self.handle_height} m is off the drawer front "
+                f"[{self.floor_bottom:.3f}, {self.tray_top:.3f}] m"
             )
         if not 0 < self.travel <= 2 * self.half_depth:
             raise GeometryError(f"travel {self.travel} must lie in (0, {2 * self.half_depth}]")
@@ -126,10 +137,6 @@ class DrawerCabinetGeometry:
     @property
     def tray_top(self) -> float:
         return self.floor_top + self.tray_wall_height
-
-    @property
-    def handle_height(self) -> float:
-        return 0.5 * (self.floor_bottom + self.tray_top)
 
     @property
     def handle_x(self) -> float:
