@@ -4,12 +4,13 @@ libapriltag's own edge refinement puts each edge at the gradient centroid along 
 the image is blurred by more than a fraction of a tag cell (motion blur, defocus), the white ring
 (one cell wide) and the surface behind it leak into that centroid and every edge moves by a
 fraction of a pixel; on a 30 px tag that is several millimetres of depth, with a perfectly good
-decision margin (measured on rendered scenes: 3 px of motion blur moved single-tag poses by up to
-7 mm). Here each edge is instead placed where the intensity crosses halfway between the black
-border and the white ring, both sampled half a cell from the edge: for any symmetric blur
-narrower than a cell that crossing stays on the true edge. The steepness of the same profiles
-(contrast / steepest slope = blur length) measures the blur, so a tag blurred beyond what this
-model covers is rejected rather than trusted.
+decision margin (measured on rendered scenes: 3 px of motion blur moved single-tag poses by up
+to 10 mm; with this refinement by up to 6 mm, and the blur gate rejects those tags). Here each
+edge is instead placed where the intensity crosses halfway between the black border and the
+white ring, both sampled half a cell from the edge: for any symmetric blur narrower than a cell
+that crossing stays on the true edge. The steepness of the same profiles (contrast / steepest
+slope = blur length) measures the blur, so a tag blurred beyond what this model covers is
+rejected rather than trusted.
 """
 
 from __future__ import annotations

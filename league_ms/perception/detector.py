@@ -74,7 +74,9 @@ class DetectorConfig:
     """Reject a tag whose worst edge looks blurred over more than this many tag cells (length of
     the box blur explaining the edge profile / cell size across the edge): beyond ~1 the
     refinement's model breaks and corners move. Measured on 640x480 renders of 30-40 px tags:
-    sharp 0.25-0.57, 3 px motion blur 0.38-0.90; tags accepted at <= 0.7 stayed within 3.3 mm.
+    sharp 0.26-0.67, 3 px motion blur 0.37-0.86; tags accepted at <= 0.7 stayed within 4.4 mm,
+    tags between 0.7 and 0.8 were up to 14 mm off. Real lenses blur more than renders: check
+    `TagDetection.blur_cells` on your camera and raise this only with evidence.
     Needs `refine_corners`."""
     min_edge_contrast: float = 25.0
     """Grey levels between white ring and black border below which an edge profile is unusable."""

@@ -80,8 +80,13 @@ class TagScene:
         if tag_id not in self._textures:
             img = tag_bitmap(tag_id, self.tag_source, self.style.texture_cell_px)
             rgba = np.dstack([img, img, img, np.full_like(img, 255)])
+            # nearest, not linear: the renderer's output is not linear in the texture value, so
+            # a bilinearly interpolated black/white edge lands its 50 % level about a third of a
+            # texel inside the black square; tags then look smaller and poses come out 0.3 %
+            # of the distance too far (measured: 2.0 -> 0.5 mm at 0.7 m). Cell edges are texel
+            # edges, so nearest sampling keeps them exact; `supersample` does the anti-aliasing.
             self._textures[tag_id] = self._sapien.render.RenderTexture2D(
-                rgba, "R8G8B8A8Unorm", filter_mode="linear"
+                rgba, "R8G8B8A8Unorm", filter_mode="nearest"
             )
         return self._textures[tag_id]
 

@@ -196,3 +196,14 @@ def test_image_of_the_wrong_size_is_refused(perceiver):
     for shape in [(720, 1280, 3), (640, 480, 3), (480, 640, 5)]:
         with pytest.raises(ImageSizeError, match="camera 'cam'"):
             perceiver.observe(np.zeros(shape, np.uint8))
+
+
+def test_perceive_from_a_callable_source(scene, perceiver):
+    from league_ms.perception import CallableSource
+
+    truth = place_cubes(scene, np.random.default_rng(5))
+    source = CallableSource(lambda: scene.render(CAM), "sapien")
+    est = perceiver.perceive_source(source)
+    assert est.n_frames == perceiver.config.filter.window
+    for name, T in truth.items():
+        assert_within(est.pose(name), T, name)

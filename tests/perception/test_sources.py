@@ -64,3 +64,31 @@ def test_realsense_without_pyrealsense2_says_how_to_install(monkeypatch):
     with pytest.raises(MissingDependencyError, match=r"pip install -e '\.\[real\]'"):
         RealSenseSource()
     assert issubclass(MissingDependencyError, ImportError)
+
+
+@pytest.mark.slow
+def test_maniskill_camera_source_and_model_agree():
+    """The sensor image and its CameraModel: the red cube lands where its centre projects."""
+    import gymnasium as gym
+    import mani_skill.envs  # noqa: F401  (registers PickCube-v1)
+
+    from league_ms.perception import ManiSkillCameraSource
+
+    env = gym.make("PickCube-v1", obs_mode="rgb", num_envs=1)
+    try:
+        env.reset(seed=0)
+        src = ManiSkillCameraSource(env, "base_camera")
+        frame = src.read()
+        assert frame.image.shape == (128, 128, 3) and frame.image.dtype == np.uint8
+        camera = src.camera_model()
+        centre = env.unwrapped.cube.pose.p[0].cpu().numpy()
+        px = camera.project_base([centre])[0]
+        img = frame.image.astype(int)
+        red = (img[..., 0] > 150) & (img[..., 1] < 50) & (img[..., 2] < 50)
+        ys, xs = np.nonzero(red)
+        assert red.sum() > 5
+        assert abs(xs.mean() - px[0]) < 2.0 and abs(ys.mean() - px[1]) < 2.0
+        with pytest.raises(SourceError, match="no sensor camera 'nope'"):
+            ManiSkillCameraSource(env, "nope")
+    finally:
+        env.close()
