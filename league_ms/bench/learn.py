@@ -43,8 +43,10 @@ class BenchLearnConfig:
 
     device: str = "cpu"
     """torch device of the learners"""
-    threads: int | None = None
-    """torch intra-op threads (None keeps torch's default)"""
+    threads: int | None = 1
+    """torch intra-op threads (None keeps torch's default). 1 by default: on this 2-core machine
+    the learner shares the cores with env workers, and measured 2-thread rates collapse by 5-20x
+    once the cores are oversubscribed, while 1-thread rates degrade gracefully"""
     obs_dim: int = 42
     """observation size of the throughput networks (PickCube's state obs is 42)"""
     act_dim: int = 5
@@ -466,6 +468,7 @@ def main(cfg: BenchLearnConfig) -> dict[str, Any]:
                     SACConfig(**{**TOY_SAC.__dict__, "seed": cfg.seed}),
                     cfg.toy_sac_steps,
                     cfg.thresholds,
+                    log_every=1_000,
                 )
             )
         ppo_env = PointReachConfig(num_envs=64, horizon=30)

@@ -309,7 +309,6 @@ def train_sac(
     next_ckpt = agent.env_steps + checkpoint_every if checkpoint_every > 0 else None
     stopped = False
     bar = progress_bar(target_steps - agent.env_steps, progress, "SAC")
-    vec_steps = 0
     while agent.env_steps < target_steps:
         # ALGO LOGIC: act (uniform random until learning_starts)
         if agent.env_steps < cfg.learning_starts:
@@ -323,11 +322,11 @@ def train_sac(
         episodes.step(reward, terminated | truncated, info["success"])
         obs = next_obs
         agent.env_steps += n
-        vec_steps += 1
         bar.update(n)
 
         # ALGO LOGIC: gradient updates at the configured update-to-data ratio
-        if agent.env_steps >= cfg.learning_starts and vec_steps % cfg.train_freq == 0:
+        # (counted on the learner's global step, so a resumed run keeps the same schedule)
+        if agent.env_steps >= cfg.learning_starts and (agent.env_steps // n) % cfg.train_freq == 0:
             owed += cfg.updates_per_step * n * cfg.train_freq
             while owed >= 1.0:
                 losses = agent.update(buffer.sample(cfg.batch_size, agent.device))

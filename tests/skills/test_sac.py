@@ -134,7 +134,11 @@ def test_checkpoint_round_trip_restores_actions_and_updates(tmp_path: Path) -> N
 
 
 def test_resumed_training_matches_an_uninterrupted_run(tmp_path: Path) -> None:
-    cfg = SACConfig(**{**FAST.__dict__, "learning_starts": 300, "hidden": (32, 32)})
+    # train_freq=4 with a stop at 600 steps (150 vector steps, not a multiple of 4) checks
+    # that the update schedule follows the learner's global step, not the call's
+    cfg = SACConfig(
+        **{**FAST.__dict__, "learning_starts": 300, "hidden": (32, 32), "train_freq": 4}
+    )
     whole = SAC(4, 2, cfg)
     whole_buf = ReplayBuffer(cfg.buffer_size, 4, 2)
     train_sac(_env(4), cfg, 1_200, agent=whole, buffer=whole_buf, progress=False)
