@@ -8,14 +8,15 @@ signature, the algorithm, training steps, the task it was trained in and the lea
 
 Layout on disk::
 
-    <root>/<operator>/manifest.json     human-readable, written last (atomically)
-    <root>/<operator>/weights.ckpt      checked checkpoint (see checkpoint.py) of the learner
+    <root>/<operator>/manifest.json            human-readable, written last (atomically)
+    <root>/<operator>/weights-<id>.ckpt        checked checkpoint (checkpoint.py) of the learner
 """
 
 from __future__ import annotations
 
 import json
 import os
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +69,7 @@ class SkillManifest:
     config: dict[str, Any]
     """The algorithm config the learner was built with."""
     weights: str = "weights.ckpt"
+    """File name of the weights checkpoint next to the manifest."""
     format_version: int = MANIFEST_VERSION
 
     def to_json(self) -> dict[str, Any]:
@@ -156,16 +158,22 @@ class SkillLibrary:
     ) -> Path:
         """Save `learner` as the skill of `operator`; returns the manifest path.
 
-        Weights are written before the manifest, so a library folder with a manifest always has
-        complete weights; saving again replaces the skill.
+        Weights go to a new file and the manifest that names them is replaced atomically after,
+        so a crash at any point leaves either the old skill or the new one, never a mix.
         """
         name, signature = _signature(operator, parameters)
+        algorithm = next(
+            (k for k, (cls, _) in _ALGORITHMS.items() if isinstance(learner, cls)), None
+        )
+        if algorithm is None:
+            raise SkillLibraryError(
+                f"skill {name}: cannot save a {type(learner).__name__} (known: SAC, PPO)"
+            )
         if layout.dim != learner.obs_dim:
             raise SkillLibraryError(
                 f"skill {name}: observation layout has {layout.dim} dims ({layout}) but the "
                 f"learner takes {learner.obs_dim}"
             )
-        algorithm = "sac" if isinstance(learner, SAC) else "ppo"
         manifest = SkillManifest(
             operator=name,
             parameters=signature,
@@ -176,11 +184,15 @@ class SkillLibrary:
             task=task,
             league_ms_version=league_ms.__version__,
             config=config_dict(learner.cfg),
+            weights=f"weights-{uuid.uuid4().hex[:12]}.ckpt",
         )
         folder = self._dir(name)
         save_checkpoint(folder / manifest.weights, {"learner": learner.state_dict()}, WEIGHTS_KIND)
         path = folder / "manifest.json"
         atomic_write_text(path, json.dumps(manifest.to_json(), indent=2) + "\n")
+        for old in folder.glob("weights-*.ckpt"):  # only now is the previous version unused
+            if old.name != manifest.weights:
+                old.unlink(missing_ok=True)
         return path
 
     def manifest(self, operator: LiftedOperator | str) -> SkillManifest:

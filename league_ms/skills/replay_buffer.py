@@ -43,8 +43,6 @@ def operator_key(operator: LiftedOperator | GroundOperator | str) -> str:
     """
     if isinstance(operator, GroundOperator):
         operator = operator.operator
-    if isinstance(operator, LiftedOperator):
-        return str(operator)
     return str(operator)
 
 

@@ -110,11 +110,11 @@ def test_signature_act_dim_and_missing_skills_are_refused(tmp_path: Path) -> Non
 def test_corrupt_weights_are_refused(tmp_path: Path) -> None:
     lib = SkillLibrary(tmp_path)
     lib.save(PICK, _trained_sac(), LAYOUT, task="StowHammer")
-    weights = tmp_path / "Pick" / "weights.ckpt"
+    (weights,) = (tmp_path / "Pick").glob("weights-*.ckpt")
     raw = bytearray(weights.read_bytes())
     raw[-7] ^= 0x55
     weights.write_bytes(bytes(raw))
-    with pytest.raises(CheckpointCorruptError, match=r"Pick/weights\.ckpt.*checksum"):
+    with pytest.raises(CheckpointCorruptError, match=r"Pick/weights-[0-9a-f]{12}\.ckpt.*checksum"):
         lib.load(PICK, LAYOUT)
     (tmp_path / "Pick" / "manifest.json").write_text("{")
     with pytest.raises(SkillLibraryError, match="manifest is not valid JSON"):
@@ -129,3 +129,20 @@ def test_layout_validation() -> None:
         ObservationLayout.of([("a", 1), ("a", 2)])
     with pytest.raises(LayoutError, match="size 0 must be > 0"):
         ObservationLayout.of([("a", 0)])
+
+
+def test_saving_again_replaces_the_skill_and_its_weights(tmp_path: Path) -> None:
+    lib = SkillLibrary(tmp_path)
+    first, second = _trained_sac(), _trained_sac()
+    with torch.no_grad():
+        for p in second.actor.parameters():
+            p.add_(0.5)
+    lib.save(PICK, first, LAYOUT, task="StowHammer")
+    lib.save(PICK, second, LAYOUT, task="MakeCoffee")
+    assert len(list((tmp_path / "Pick").glob("weights-*.ckpt"))) == 1
+    skill = lib.load(PICK, LAYOUT)
+    obs = torch.rand(4, 4)
+    assert skill.manifest.task == "MakeCoffee"
+    assert torch.equal(skill.act(obs), second.act(obs, deterministic=True))
+    with pytest.raises(SkillLibraryError, match="cannot save a str"):
+        lib.save(PICK, "not a learner", LAYOUT, task="T")  # type: ignore[arg-type]
