@@ -1,0 +1,84 @@
+"""Typed configuration of a LEAGUE run (`configs/<task>.yaml`, overridable from the CLI)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from league_ms.league.execution import ExecutionConfig
+from league_ms.skills.sac import SACConfig
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """SKILLCURRICULUM (paper Alg. 1) hyper-parameters and the run's budget."""
+
+    episodes_per_round: int = 4
+    """N: task executions per round; a skill that fails in any of them is trained (strict)."""
+    train_steps: int = 4000
+    """K: env steps of RL training per failing skill per round (summed over workers)."""
+    max_rounds: int = 100
+    """Stop after this many rounds even if not converged."""
+    budget_steps: int = 200_000
+    """Stop once executions + training have used this many env steps."""
+    converge_rounds: int = 1
+    """Converged = this many rounds in a row in which every skill succeeded in all N runs."""
+    pool_size: int = 2000
+    """Start states kept per skill (its failure states, oldest dropped first)."""
+    workers: int = 2
+    """CPU: SkillEnv worker processes per training call (GPU: ignored, one batched env)."""
+    asynchronous: bool = True
+    """CPU workers in subprocesses (False: in this process, for tests and debugging)."""
+    reward_mode: Literal["absorbing", "psi"] = "absorbing"
+    """How R_psi feeds the learner (league_ms.envs.skill_env.RewardMode)."""
+    scripted: tuple[str, ...] = ()
+    """Operators executed by the task's scripted skills and never trained (tests, ablations)."""
+
+    def __post_init__(self) -> None:
+        for name in ("episodes_per_round", "train_steps", "max_rounds", "budget_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Evaluation without learning: fixed seeds, per goal."""
+
+    episodes: int = 10
+    """E: episodes per goal."""
+    seed: int = 10_000
+    """Episode e of an evaluation resets with seed `seed + e` (the same in every round)."""
+    every_rounds: int = 1
+    """During training: evaluate on the training goal every this many rounds (0: never)."""
+    goals: tuple[str, ...] = ()
+    """Goals of `league-ms eval` (empty: every goal of the task)."""
+
+
+@dataclass(frozen=True)
+class LeagueConfig:
+    """A LEAGUE run: task, seed, execution (Alg. 2), curriculum (Alg. 1), learner, evaluation."""
+
+    task: str = "StackAtTarget-v0"
+    """Registered task env id."""
+    goal: str = "train"
+    """Training goal (a problem file of the task)."""
+    seed: int = 0
+    method: str = "league"
+    sim_backend: Literal["cpu", "gpu"] = "cpu"
+    num_envs: int = 1
+    """Task envs per execution batch (> 1 needs the GPU backend)."""
+    execution: ExecutionConfig = field(default_factory=ExecutionConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    init_skills: str | None = None
+    """A skill library to start from (e.g. StowHammer skills for MakeCoffee, paper Fig. 7)."""
+    runs_dir: str = "runs"
+
+    def __post_init__(self) -> None:
+        if self.num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
+        if self.sim_backend == "cpu" and self.num_envs != 1:
+            raise ValueError("the CPU backend runs num_envs=1 (use workers for CPU parallelism)")

@@ -1,0 +1,86 @@
+"""Evaluation without learning: task progress and success over fixed seeds, per goal."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from league_ms.envs.base import LeagueTaskEnv
+from league_ms.league.execution import ExecutionConfig, SkillAttempt, try_solve_task
+from league_ms.league.skills import SkillPolicy
+
+
+@dataclass
+class GoalEvaluation:
+    goal: str
+    progress: list[float]
+    success: list[bool]
+    attempts: list[SkillAttempt] = field(default_factory=list, repr=False)
+    env_steps: int = 0
+
+    @property
+    def progress_mean(self) -> float:
+        return sum(self.progress) / len(self.progress)
+
+    @property
+    def progress_std(self) -> float:
+        m = self.progress_mean
+        return math.sqrt(sum((p - m) ** 2 for p in self.progress) / len(self.progress))
+
+    @property
+    def success_rate(self) -> float:
+        return sum(self.success) / len(self.success)
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "goal": self.goal,
+            "episodes": len(self.progress),
+            "progress_mean": self.progress_mean,
+            "progress_std": self.progress_std,
+            "success_rate": self.success_rate,
+            "proficiency": skill_proficiency(self.attempts),
+        }
+
+
+def skill_proficiency(attempts: Sequence[SkillAttempt]) -> dict[str, float]:
+    """Per skill: the average normalised reward R_psi in [0, 1] its attempts ended with (Fig. 5)."""
+    sums: dict[str, list[float]] = {}
+    for a in attempts:
+        sums.setdefault(a.operator, []).append(a.reward)
+    return {op: sum(v) / len(v) for op, v in sorted(sums.items())}
+
+
+def evaluate_goal(
+    env: Any,
+    skills: Mapping[str, SkillPolicy],
+    goal: str,
+    episodes: int,
+    seed: int,
+    cfg: ExecutionConfig,
+    on_episode: Any = None,
+) -> GoalEvaluation:
+    """Run `episodes` episodes of `goal` with seeds seed, seed + 1, ... (batched over num_envs)."""
+    base: LeagueTaskEnv = env.unwrapped
+    previous = base.goal_name
+    base.set_goal(goal)
+    out = GoalEvaluation(goal, [], [])
+    try:
+        done = 0
+        while done < episodes:
+            n = base.num_envs
+            seeds = [seed + done + k for k in range(n)]
+            env.reset(seed=seeds if n > 1 else seeds[0])
+            result = try_solve_task(env, skills, cfg)
+            take = min(n, episodes - done)
+            out.progress += result.progress[:take].float().cpu().tolist()
+            out.success += result.success[:take].cpu().tolist()
+            out.attempts += [a for a in result.attempts if a.env_idx < take]
+            out.env_steps += result.env_steps
+            done += take
+            if on_episode is not None:
+                on_episode(done, result)
+    finally:
+        base.set_goal(previous)
+    return out

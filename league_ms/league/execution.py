@@ -1,0 +1,288 @@
+"""TRYSOLVETASK (paper Alg. 2), batched: plan, then run each plan step's skill, verify, record.
+
+For every env (envs may differ in symbolic state, so each gets its own plan):
+
+    x_Psi = PARSE(x);  plan = SEARCH(x_Psi, g, GROUND(O, Omega))
+    for each ground operator w_l of the plan:
+        s* = the simulator state now                       (recorded if the skill fails)
+        transition primitive: gripper to 0.04 m above w_l's object (operators that have one)
+        roll out pi[lifted(w_l)] on EXTRACT(x, w_l) until w_l's effects hold or H steps
+        verify: F(x_Psi^(l-1), w_l) is a subset of PARSE(x*)   (config.verify = "full"), or only
+                EFF+ hold and EFF- do not                      (config.verify = "effects")
+
+Envs that run the same lifted operator share one policy call per step; envs that are done hold
+still while the others go on. Alg. 2 leaves open what follows a failed skill; here it is
+`ExecutionConfig.on_failure`:
+
+- "end": the env's episode ends at its first failure (the paper's curriculum setting: the failure
+  and its start state go to the curriculum, the env stops);
+- "retry": the skill is retried up to `max_retries` times from where it stopped; with
+  `replan=True` the planner replans first when the parsed state no longer satisfies the failed
+  operator's preconditions (e.g. a dropped cube is back on the table).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import torch
+
+from league_ms.envs import control
+from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.skill_env import ScriptedApproach, gripper_hold_action
+from league_ms.league.skills import SkillPolicy
+from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
+from league_ms.symbolic.structs import GroundOperator
+
+DEFAULT_APPROACH_PARAMS: dict[str, int] = {"Pick": 0, "Pull": 0, "Push": 0, "CloseLid": 0}
+"""Operator -> parameter whose object the transition primitive approaches. Operators that start
+while holding an object (Place, Insert, InsertHolder) have none: the preceding Pick ends above."""
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """How TRYSOLVETASK executes a plan (hyper-parameter H and the failure policy)."""
+
+    horizon: int = 60
+    """Skill horizon H: policy steps per plan step before the skill counts as failed."""
+    on_failure: Literal["end", "retry"] = "end"
+    """What follows a failed skill (see the module docstring)."""
+    max_retries: int = 1
+    """With on_failure="retry": retries per env and episode, over all its plan steps."""
+    replan: bool = True
+    """With on_failure="retry": replan when the failed operator's preconditions no longer hold."""
+    verify: Literal["full", "effects"] = "full"
+    """"full": F(x_{l-1}, w) subset of PARSE(x*) (paper); "effects": EFF+ hold, EFF- do not."""
+    approach: Literal["none", "scripted", "motion"] = "scripted"
+    """Transition primitive before a skill: none, 5-DoF waypoints, or the OMPL motion planner."""
+    approach_height: float = 0.04
+    """TCP height above the approached object (m; paper: 0.04)."""
+    approach_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_APPROACH_PARAMS))
+    """Operator -> index of the parameter whose object is approached."""
+    search: str = "astar"
+    heuristic: str = "hmax"
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.on_failure not in ("end", "retry"):
+            raise ValueError(f"on_failure must be 'end' or 'retry', got {self.on_failure!r}")
+        if self.verify not in ("full", "effects"):
+            raise ValueError(f"verify must be 'full' or 'effects', got {self.verify!r}")
+        if self.approach not in ("none", "scripted", "motion"):
+            raise ValueError(f"approach must be none, scripted or motion, got {self.approach!r}")
+        if self.max_retries < 0:
+            raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
+
+
+@dataclass
+class SkillFailure:
+    """One failed skill execution: what the curriculum trains from (Alg. 1's D)."""
+
+    operator: str
+    """Lifted operator (the skill)."""
+    ground_op: GroundOperator
+    env_idx: int
+    state: dict
+    """Simulator + task state of that env before the skill started (batch of 1, CPU)."""
+    reason: Literal["horizon", "side_effects"]
+    """"horizon": effects not reached in H steps; "side_effects": reached, but other atoms of
+    the expected state F(x_{l-1}, w) were lost (full verification)."""
+
+
+@dataclass
+class SkillAttempt:
+    operator: str
+    ground_op: GroundOperator
+    env_idx: int
+    success: bool
+    steps: int
+    reward: float
+    """R_psi at the end of the attempt, in [0, 1] (1 exactly when the effects hold)."""
+
+
+@dataclass
+class ExecutionResult:
+    success: torch.Tensor
+    """bool [N]: the goal holds at the end."""
+    progress: torch.Tensor
+    """float [N]: task progress in [0, 1] along each env's oracle plan."""
+    plans: list[list[GroundOperator]]
+    attempts: list[SkillAttempt]
+    failures: list[SkillFailure]
+    plan_errors: dict[int, str]
+    """env -> why no plan was found (such envs execute nothing)."""
+    env_steps: int
+    """Simulator steps taken, summed over envs (policy steps and transition primitives)."""
+
+
+def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperator]:
+    return plan_task(env.task(i), env.operators, search=cfg.search, heuristic=cfg.heuristic).plan
+
+
+class _Approaches:
+    """The transition primitive per operator (built once per env, as they cache per env)."""
+
+    def __init__(self, cfg: ExecutionConfig) -> None:
+        self.cfg = cfg
+        self._by_param: dict[int, Any] = {}
+
+    def __call__(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> None:
+        if self.cfg.approach == "none":
+            return
+        lifted = env._op_lifted[op_ids]
+        for li, op in enumerate(env.operators):
+            param = self.cfg.approach_params.get(op.name)
+            group = mask & (lifted == li)
+            if param is None or not bool(group.any()):
+                continue
+            self._primitive(param, op.name)(env, op_ids, group)
+
+    def _primitive(self, param: int, operator: str) -> Any:
+        key = (param, operator)
+        if key not in self._by_param:
+            if self.cfg.approach == "motion":
+                from league_ms.envs.skill_env import MotionApproach
+
+                self._by_param[key] = MotionApproach(self.cfg.approach_height, param)
+            else:
+                self._by_param[key] = ScriptedApproach(self.cfg.approach_height, param)
+        return self._by_param[key]
+
+
+def try_solve_task(
+    env: Any,
+    skills: Mapping[str, SkillPolicy],
+    cfg: ExecutionConfig | None = None,
+    approaches: _Approaches | None = None,
+) -> ExecutionResult:
+    """Run Alg. 2 in every env of `env` (a LeagueTaskEnv, possibly wrapped) from its current state.
+
+    `skills` maps lifted operator names to policies. Steps go through the wrappers of `env` (so a
+    video recorder sees them); the transition primitives step the unwrapped env.
+    """
+    cfg = cfg or ExecutionConfig()
+    base: LeagueTaskEnv = env.unwrapped
+    n, dev = base.num_envs, base.device
+    approaches = approaches or _Approaches(cfg)
+    missing = sorted({op.name for op in base.operators} - set(skills))
+    steps0 = base.elapsed_steps.clone()
+
+    plans: list[list[GroundOperator]] = []
+    plan_errors: dict[int, str] = {}
+    for i in range(n):
+        try:
+            plans.append(_plan(base, i, cfg))
+        except (PlanningFailure, PlanningTimeout) as e:
+            plans.append([])
+            plan_errors[i] = str(e)
+    needed = sorted({op.name for p in plans for op in p} & set(missing))
+    if needed:
+        raise KeyError(f"no skill policy for operator(s) {needed} (have {sorted(skills)})")
+
+    stage = [0] * n
+    retries = [0] * n
+    active = torch.tensor([bool(p) for p in plans], device=dev)
+    starting = active.clone()
+    t = torch.zeros(n, dtype=torch.long, device=dev)
+    op_ids = torch.zeros(n, dtype=torch.long, device=dev)
+    start_atoms = base.current_atoms().clone()
+    start_states: dict[int, dict] = {}
+    attempts: list[SkillAttempt] = []
+    failures: list[SkillFailure] = []
+    names = [op.name for op in base.operators]
+
+    last_info: dict = {}
+    while bool(active.any()):
+        if bool(starting.any()):
+            idx = starting.nonzero()[:, 0]
+            for i in idx.tolist():
+                op_ids[i] = base.ground_operator_index[plans[i][stage[i]]]
+            snapshot = base.get_state_dict(idx)
+            for k, i in enumerate(idx.tolist()):
+                start_states[i] = _row(snapshot, k)
+            start_atoms[idx] = base.current_atoms()[idx]
+            approaches(base, op_ids, starting)
+            lifted = base._op_lifted[op_ids]
+            for li, name in enumerate(names):
+                group = starting & (lifted == li)
+                if bool(group.any()):
+                    skills[name].reset(base, group)
+            t[starting] = 0
+            starting[:] = False
+
+        action = torch.zeros((n, control.ACTION_DIM), device=dev)
+        action[:, 4] = gripper_hold_action(base)
+        lifted = base._op_lifted[op_ids]
+        for li, name in enumerate(names):
+            group = active & (lifted == li)
+            if bool(group.any()):
+                a = skills[name].act(base, op_ids, group).to(dev)
+                action = torch.where(group[:, None], a, action)
+        last_info = env.step(action)[-1]
+        t += active.long()
+
+        atoms = base.current_atoms()
+        held = base.effects_hold(op_ids, atoms) & active
+        ended = held | ((t >= cfg.horizon) & active)
+        if not bool(ended.any()):
+            continue
+        reward = base.operator_reward(op_ids, atoms=atoms)
+        for i in ended.nonzero()[:, 0].tolist():
+            op = plans[i][stage[i]]
+            verified = bool(held[i]) and (
+                cfg.verify == "effects" or _expected_holds(base, op, start_atoms[i], atoms[i])
+            )
+            attempts.append(SkillAttempt(op.name, op, i, verified, int(t[i]), float(reward[i])))
+            if verified:
+                stage[i] += 1
+                if stage[i] == len(plans[i]):
+                    active[i] = False
+                else:
+                    starting[i] = True
+                continue
+            reason = "side_effects" if bool(held[i]) else "horizon"
+            failures.append(SkillFailure(op.name, op, i, start_states[i], reason))
+            if cfg.on_failure == "retry" and retries[i] < cfg.max_retries:
+                retries[i] += 1
+                if cfg.replan and not op.applicable(base.symbolic_state(i)):
+                    try:
+                        plans[i], stage[i] = _plan(base, i, cfg), 0
+                    except (PlanningFailure, PlanningTimeout) as e:
+                        plan_errors[i] = f"replanning after {op} failed: {e}"
+                        active[i] = False
+                        continue
+                    if not plans[i]:
+                        active[i] = False
+                        continue
+                starting[i] = True
+            else:
+                active[i] = False
+
+    info = last_info or base.get_info()  # get_info() evaluates again: only if nothing ran
+    return ExecutionResult(
+        success=base.goal_holds().clone(),
+        progress=info["task_progress"].clone(),
+        plans=plans,
+        attempts=attempts,
+        failures=failures,
+        plan_errors=plan_errors,
+        env_steps=int((base.elapsed_steps - steps0).sum()),
+    )
+
+
+def _expected_holds(
+    env: LeagueTaskEnv, op: GroundOperator, before: torch.Tensor, now: torch.Tensor
+) -> bool:
+    """F(x_before, op) subset of x_now, on one env's atom rows."""
+    index = env.atom_index
+    expected = index.row_to_atoms(before.cpu())
+    return op.apply(expected) <= index.row_to_atoms(now.cpu())
+
+
+def _row(tree: Any, k: int) -> Any:
+    if isinstance(tree, dict):
+        return {key: _row(v, k) for key, v in tree.items()}
+    return tree[k : k + 1].detach().cpu().clone()

@@ -1,0 +1,100 @@
+"""Skill policies as the task executor sees them: one per lifted operator, batched over envs.
+
+A `SkillPolicy` acts for every env at once; the executor passes a mask of the envs currently
+running this skill and ignores the other rows. Ground instances of one lifted operator share one
+policy: Pick(cube1, table) and Pick(cube2, target) differ only in the EXTRACT observation.
+
+- `LearnedSkill`: a SAC / PPO learner over EXTRACT(x, op) (league_ms.envs.skill_env).
+- `ScriptedSkill`: the privileged waypoint controller of the task (league_ms.envs.scripted);
+  stands in for learned skills in tests and is the Symb+MP baseline's skill.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import torch
+
+from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.skill_env import SkillObservation
+
+
+class SkillPolicy(Protocol):
+    operator: str
+
+    def reset(self, env: LeagueTaskEnv, mask: torch.Tensor) -> None:
+        """A new ground operator starts in envs `mask`."""
+
+    def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """[N, 5] actions; rows outside `mask` are ignored by the caller."""
+
+
+def _own_ids(env: LeagueTaskEnv, operator: str, op_ids: torch.Tensor, mask: torch.Tensor):
+    """op_ids with the rows outside `mask` replaced by an instance of `operator` (EXTRACT and the
+    scripted skills need a valid binding of their own operator in every row)."""
+    li = [op.name for op in env.operators].index(operator)
+    placeholder = int((env._op_lifted == li).nonzero()[0, 0])
+    return torch.where(mask, op_ids, torch.full_like(op_ids, placeholder))
+
+
+class LearnedSkill:
+    """A trained learner acting on the skill's EXTRACT observation (deterministic by default)."""
+
+    def __init__(
+        self, operator: str, learner: Any, full_state: bool = False, deterministic: bool = True
+    ) -> None:
+        self.operator = operator
+        self.learner = learner
+        self.full_state = full_state
+        self.deterministic = deterministic
+        self._extract: dict[int, SkillObservation] = {}
+
+    def observation(self, env: LeagueTaskEnv) -> SkillObservation:
+        key = id(env)
+        if key not in self._extract:
+            self._extract[key] = SkillObservation(env, self.operator, self.full_state)
+            obs_dim = getattr(self.learner, "obs_dim", None)
+            if obs_dim is not None and obs_dim != self._extract[key].dim:
+                raise ValueError(
+                    f"skill {self.operator}: learner expects {obs_dim} observation values, "
+                    f"{type(env).__name__} gives {self._extract[key].dim}"
+                )
+        return self._extract[key]
+
+    def reset(self, env: LeagueTaskEnv, mask: torch.Tensor) -> None:
+        pass  # the policies are memoryless MLPs
+
+    @torch.no_grad()
+    def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        obs = self.observation(env)(_own_ids(env, self.operator, op_ids, mask))
+        return self.learner.act(obs, deterministic=self.deterministic)
+
+
+class ScriptedSkill:
+    """The task's privileged scripted controller for one lifted operator."""
+
+    def __init__(self, operator: str, config: Any = None) -> None:
+        self.operator = operator
+        self.config = config
+        self._skills: dict[int, Any] = {}
+
+    def _skill(self, env: LeagueTaskEnv) -> Any:
+        key = id(env)
+        if key not in self._skills:
+            skills = env.scripted_skills(self.config)
+            if self.operator not in skills:
+                raise KeyError(f"{type(env).__name__} has no scripted skill for {self.operator}")
+            self._skills[key] = skills[self.operator]
+        return self._skills[key]
+
+    def reset(self, env: LeagueTaskEnv, mask: torch.Tensor) -> None:
+        self._skill(env).reset(mask)
+
+    def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        args = env.operator_args(_own_ids(env, self.operator, op_ids, mask))
+        return self._skill(env).act(args)
+
+
+def scripted_skills(env: LeagueTaskEnv) -> dict[str, SkillPolicy]:
+    """A ScriptedSkill for every lifted operator of the task."""
+    return {op.name: ScriptedSkill(op.name) for op in env.operators}
