@@ -30,6 +30,11 @@ from league_ms.symbolic.structs import GroundOperator
 
 _ANY = 2 * math.pi  # yaw tolerance of phases that do not care about yaw
 
+GRASP_PERIOD_CUBE = math.pi / 2
+"""A cube's top-down grasp repeats every quarter turn."""
+GRASP_PERIOD_PEG = math.pi
+"""A peg grasped across its width repeats every half turn."""
+
 
 class ScriptedSkillError(RuntimeError):
     """A scripted skill was used in a setting it does not support (control mode, operator)."""
@@ -299,6 +304,8 @@ class OperatorOutcome:
 
 @dataclass
 class PlanExecution:
+    """The scripted execution of a whole plan (one OperatorOutcome per ground operator)."""
+
     outcomes: list[OperatorOutcome]
     success: torch.Tensor
     """bool [N]: the env's goal holds at the end."""
@@ -308,9 +315,6 @@ class PlanExecution:
     @property
     def all_effects_held(self) -> bool:
         return all(bool(o.effects_held.all()) for o in self.outcomes)
-
-
-SkillFactory = Callable[[LeagueTaskEnv], WaypointSkill]
 
 
 def execute_plan(
@@ -360,9 +364,7 @@ def execute_plan(
             )
         )
     success = base.goal_holds()
-    final_progress = info["task_progress"] if info else torch.zeros(base.num_envs)
+    final_progress = (
+        info["task_progress"] if info else torch.zeros(base.num_envs, device=base.device)
+    )
     return PlanExecution(outcomes, success, final_progress)
-
-
-GRASP_PERIOD_CUBE = math.pi / 2
-GRASP_PERIOD_PEG = math.pi
