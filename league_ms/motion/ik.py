@@ -40,6 +40,8 @@ class IKConfig:
     """Levenberg-Marquardt damping of the least-squares step (stabilises near singularities)."""
     max_step: float = 0.3
     """Largest joint change (rad) per iteration; keeps the linearisation honest."""
+    stall_iters: int = 10
+    """Give up a seed after this many iterations without a 1 % error decrease."""
     seed: int = 0
     """Seed of the random restarts (reproducible plans)."""
 
@@ -96,6 +98,8 @@ def solve_ik(
     converged: list[np.ndarray] = []
     for seed_q in seeds:
         q_arm = np.clip(np.asarray(seed_q, dtype=float), robot.lower, robot.upper)
+        best = np.inf
+        stalled = 0
         for _ in range(cfg.max_iters):
             q = robot.full_q(q_arm, finger_q)
             pin.framesForwardKinematics(model, data, q)
@@ -109,6 +113,11 @@ def solve_ik(
                     converged.append(q_arm.copy())
                     if accept is None or accept(q_arm):
                         solutions.append(q_arm.copy())
+                break
+            size = float(np.linalg.norm(err))
+            stalled = stalled + 1 if size > 0.99 * best else 0
+            best = min(best, size)
+            if stalled >= cfg.stall_iters:  # stuck at a joint limit or a local minimum
                 break
             jac = pin.computeFrameJacobian(model, data, q, robot.tcp_frame_id, pin.LOCAL)
             jac = -pin.Jlog6(current_to_goal.inverse()) @ jac[:, robot.arm_q_idx]

@@ -29,13 +29,17 @@ PLANNERS = (
     "BITstar",
     "FMT",
     "BFMT",
-    "PRM",
-    "PRMstar",
     "KPIECE1",
     "BKPIECE1",
     "LBKPIECE1",
 )
-"""Geometric planners shipped in the `ompl==2.0.1` wheel."""
+"""Geometric planners of the `ompl==2.0.1` wheel that work with a Python validity checker.
+
+The asymptotically optimal ones (RRTstar, InformedRRTstar, SORRTstar, BITstar, FMT, BFMT) keep
+refining until the time limit. PRM and PRMstar are left out: they grow their roadmap in a second
+C++ thread that calls the Python checker while `solve()` holds the GIL, and deadlock (measured).
+"""
+UNSUPPORTED_PLANNERS = ("PRM", "PRMstar")
 
 ou.setLogLevel(ou.LOG_ERROR)
 
@@ -65,6 +69,11 @@ class PlannerConfig:
     """Extra searches allowed when a path fails the dense re-check."""
 
     def __post_init__(self) -> None:
+        if self.planner in UNSUPPORTED_PLANNERS:
+            raise MotionError(
+                f"OMPL planner {self.planner!r} deadlocks with a Python validity checker "
+                f"(multi-threaded roadmap); choose from {PLANNERS}"
+            )
         if self.planner not in PLANNERS:
             raise MotionError(f"unknown OMPL planner {self.planner!r}; choose from {PLANNERS}")
         if self.resolution <= 0 or self.time_limit < 0:

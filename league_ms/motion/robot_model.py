@@ -13,6 +13,7 @@ that frame by `scene_model`. Nothing here touches SAPIEN, so worker processes ca
 from __future__ import annotations
 
 import functools
+import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,10 +34,15 @@ HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 
 
 def default_panda_urdf() -> Path:
-    """ManiSkill's `panda` robot URDF (the one `robot_uids="panda"` simulates)."""
-    import mani_skill
+    """ManiSkill's `panda` robot URDF (the one `robot_uids="panda"` simulates).
 
-    return Path(mani_skill.__file__).parent / "assets" / "robots" / "panda" / "panda_v2.urdf"
+    Located via the import system without importing mani_skill (seconds of start-up that a
+    planning worker does not need).
+    """
+    spec = importlib.util.find_spec("mani_skill")
+    if spec is None or spec.origin is None:
+        raise MotionError("mani_skill is not installed: cannot locate the Panda URDF")
+    return Path(spec.origin).parent / "assets" / "robots" / "panda" / "panda_v2.urdf"
 
 
 @dataclass

@@ -129,9 +129,9 @@ def time_parameterize(
             speeds.append(1.0)
             accels.append(1.0)
             continue
-        with np.errstate(divide="ignore"):
-            v = float(np.min(np.where(delta > 0, vmax / delta, np.inf)))
-            acc = float(np.min(np.where(delta > 0, amax / delta, np.inf)))
+        moving = delta > 1e-12
+        v = float(np.min(vmax[moving] / delta[moving]))
+        acc = float(np.min(amax[moving] / delta[moving]))
         if v * v / acc < 1.0:  # trapezoid: accelerate, cruise, decelerate
             duration = 1.0 / v + v / acc
         else:  # triangle: never reaches the speed limit
