@@ -49,16 +49,6 @@ class EdgeRefinement:
         return float(np.max(self.edge_width_px / self.cell_px))
 
 
-def _crossing(x: F64, y: F64, level: float) -> float | None:
-    """First x where the rising profile y crosses `level` (linear interpolation), or None."""
-    above = np.nonzero(y >= level)[0]
-    if above.size == 0 or above[0] == 0:
-        return None
-    i = above[0]
-    y0, y1 = y[i - 1], y[i]
-    return float(x[i - 1] + (level - y0) / (y1 - y0) * (x[i] - x[i - 1]))
-
-
 def refine_tag_corners(
     gray: NDArray[np.uint8],
     corners: F64,
@@ -66,8 +56,13 @@ def refine_tag_corners(
     step_px: float = 0.1,
 ) -> EdgeRefinement:
     """Refine a tag's 4 corners (cyclic order, OpenCV pixel convention) on a grayscale image."""
-    g = gray.astype(np.float32)
     c = np.asarray(corners, dtype=np.float64)
+    # work on a float crop around the tag (converting the whole frame costs ~1 ms per tag)
+    pad = float(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1).max()) / BLACK_CELLS + 3.0
+    x0, y0 = (np.floor(c.min(0) - pad).astype(int)).clip(0)
+    x1, y1 = np.ceil(c.max(0) + pad).astype(int) + 1
+    g = gray[y0:y1, x0:x1].astype(np.float32)
+    origin = np.array([x0, y0], dtype=np.float64)
     centre = c.mean(0)
     lines, widths, cells, contrasts, residuals = [], [], [], [], []
     valid = True
@@ -89,24 +84,26 @@ def refine_tag_corners(
         pts = base[:, None, :] + offs[None, :, None] * n[None, None, :]
         prof = cv2.remap(
             g,
-            pts[..., 0].astype(np.float32),
-            pts[..., 1].astype(np.float32),
+            (pts[..., 0] - origin[0]).astype(np.float32),
+            (pts[..., 1] - origin[1]).astype(np.float32),
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         ).astype(np.float64)
         inner, outer = prof[:, 0], prof[:, -1]
         contrast = outer - inner
-        found, w = [], []
-        for j in range(m):
-            if contrast[j] < min_contrast:
-                continue
-            y = prof[j]
-            half = _crossing(offs, y, inner[j] + 0.5 * contrast[j])
-            if half is None:
-                continue
-            found.append(base[j] + half * n)
-            # a step of contrast C blurred by a box of k px rises with slope C / k at most
-            w.append(contrast[j] / max(float(np.max(np.diff(y))) / step_px, 1e-6))
+        # first offset where each profile reaches half-way (vectorised over the profiles)
+        level = inner + 0.5 * contrast
+        above = prof >= level[:, None]
+        first = np.argmax(above, axis=1)
+        ok = (contrast >= min_contrast) & above.any(axis=1) & (first > 0)
+        rows = np.nonzero(ok)[0]
+        k = first[rows]
+        y0, y1 = prof[rows, k - 1], prof[rows, k]
+        half = offs[k - 1] + (level[rows] - y0) / (y1 - y0) * step_px
+        found = base[rows] + half[:, None] * n[None, :]
+        # a step of contrast C blurred by a box of k px rises with slope C / k at most
+        slope = np.maximum(np.diff(prof[rows], axis=1).max(axis=1) / step_px, 1e-6)
+        w = contrast[rows] / slope
         if len(found) < max(4, m // 2):
             valid = False
             lines.append((a, d))
