@@ -17,9 +17,18 @@ import tyro
 # name -> (module, config class, entry function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "plan": ("league_ms.cli", "PlanConfig", "plan_main", "plan a PDDL problem and print the plan"),
+    "tasks": ("league_ms.league.commands", "TasksConfig", "tasks_main", "registered tasks"),
+    "train": ("league_ms.league.commands", "TrainConfig", "train_main", "train skills (LEAGUE)"),
+    "eval": ("league_ms.league.commands", "EvalCLIConfig", "eval_main", "evaluate skills per goal"),
+    "solve": ("league_ms.league.commands", "SolveConfig", "solve_main", "plan + execute once"),
 }
 BENCH: dict[str, tuple[str, str, str, str]] = {
-    "plan": ("league_ms.bench.plan", "BenchPlanConfig", "main", "grounding + search on scaled tasks"),
+    "plan": (
+        "league_ms.bench.plan",
+        "BenchPlanConfig",
+        "main",
+        "grounding + search on scaled tasks",
+    ),
     "sim": ("league_ms.bench.sim", "BenchSimConfig", "main", "env steps/s vs ManiSkill peers"),
     "motion": ("league_ms.bench.motion", "BenchMotionConfig", "main", "OMPL approach motions"),
     "learn": ("league_ms.bench.learn", "BenchLearnConfig", "main", "learner throughput"),

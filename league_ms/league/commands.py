@@ -1,0 +1,331 @@
+"""`league-ms train | eval | solve | tasks`: typed CLI configs and their entry functions."""
+
+from __future__ import annotations
+
+import re
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import tyro
+
+from league_ms.config import ConfigError, apply_overrides, dump_config, load_config
+from league_ms.league.config import LeagueConfig
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+
+
+def registered_tasks() -> dict[str, type]:
+    """Env id -> class of every registered LEAGUE task."""
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    import tasks  # noqa: F401  (registers the task envs)
+    from league_ms.envs.base import LeagueTaskEnv
+
+    return {
+        uid: spec.cls
+        for uid, spec in sorted(REGISTERED_ENVS.items())
+        if isinstance(spec.cls, type) and issubclass(spec.cls, LeagueTaskEnv)
+    }
+
+
+def resolve_task(name: str) -> str:
+    """'StackAtTarget', 'stack_at_target' or 'StackAtTarget-v0' -> the registered env id."""
+    ids = registered_tasks()
+    if name in ids:
+        return name
+    key = name.replace("_", "").replace("-", "").lower()
+    for uid in ids:
+        if uid.split("-v")[0].lower() == key or uid.replace("-", "").lower() == key:
+            return uid
+    raise SystemExit(f"league-ms: unknown task {name!r}; registered: {', '.join(ids)}")
+
+
+def snake(task_id: str) -> str:
+    stem = task_id.split("-v")[0]
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", stem).lower()
+
+
+def _parse_sets(sets: tuple[str, ...]) -> dict[str, Any]:
+    import yaml
+
+    out = {}
+    for item in sets:
+        if "=" not in item:
+            raise ConfigError(
+                f"--set {item!r}: expected KEY=VALUE (e.g. curriculum.train_steps=2000)"
+            )
+        key, value = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def load_league_config(
+    task_id: str, config: str | None, sets: tuple[str, ...] = (), **overrides: Any
+) -> LeagueConfig:
+    """configs/<task>.yaml (or `config`), then `--set` overrides, then explicit flags."""
+    path = Path(config) if config else CONFIG_DIR / f"{snake(task_id)}.yaml"
+    if config is None and not path.is_file():
+        cfg = LeagueConfig()
+    else:
+        cfg = load_config(path, LeagueConfig)
+    cfg = replace(cfg, task=task_id)
+    cfg = apply_overrides(cfg, _parse_sets(sets), "--set")
+    flags = {k: v for k, v in overrides.items() if v is not None}
+    return apply_overrides(cfg, flags, "command line")
+
+
+# ------------------------------------------------------------------------------------ train
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Train skills with LEAGUE on a task; writes runs/<task>/<method>/<seed>-<time>/."""
+
+    task: Annotated[str, tyro.conf.Positional] = "StackAtTarget"
+    """task name, e.g. StackAtTarget (see `league-ms tasks`)"""
+    method: str = "league"
+    """league (baselines: see `league-ms tasks`)"""
+    config: str | None = None
+    """YAML config (default: configs/<task>.yaml)"""
+    seed: int | None = None
+    budget: int | None = None
+    """total env steps (curriculum.budget_steps)"""
+    init_skills: str | None = None
+    """a skill library to start from (e.g. a StowHammer run's skills/ for MakeCoffee)"""
+    resume: str | None = None
+    """continue an interrupted run directory from its last checkpoint"""
+    set: tuple[str, ...] = ()
+    """config overrides KEY=VALUE, e.g. --set curriculum.train_steps=2000 execution.horizon=80"""
+    progress: bool = True
+
+
+def train_main(cfg: TrainConfig) -> int:
+    from league_ms.league.curriculum import run_curriculum
+    from league_ms.league.plots import plot_proficiency, plot_progress
+    from league_ms.league.runs import RunDir, RunError
+
+    try:
+        if cfg.resume:
+            run = RunDir.open(cfg.resume)
+            league = load_config(run.config_path, LeagueConfig)
+            if cfg.budget is not None:
+                league = apply_overrides(league, {"curriculum.budget_steps": cfg.budget})
+        else:
+            task_id = resolve_task(cfg.task)
+            league = load_league_config(
+                task_id,
+                cfg.config,
+                cfg.set,
+                seed=cfg.seed,
+                method=cfg.method,
+                init_skills=cfg.init_skills,
+                **{"curriculum.budget_steps": cfg.budget},
+            )
+            if league.method != "league":
+                raise ConfigError(f"method {league.method!r} is not available yet (have: league)")
+            run = RunDir.create(
+                league.runs_dir, task_id, league.method, league.seed, dump_config(league)
+            )
+    except (ConfigError, RunError) as e:
+        print(f"league-ms train: error: {e}", file=sys.stderr)
+        return 2
+    print(f"run directory: {run.path}")
+    state = run_curriculum(league, run, resume=cfg.resume is not None, progress=cfg.progress)
+    records = run.metrics()
+    plot_progress(records, run.plots_dir / "progress.png", f"LEAGUE {league.task}")
+    plot_proficiency(records, run.plots_dir / "proficiency.png", f"skills in {league.task}")
+    evals = [r for r in records if r["kind"] == "eval"]
+    last = evals[-1] if evals else None
+    print(
+        f"rounds {state.round}, env steps {state.env_steps}, converged {state.converged}, "
+        f"wall {state.wall_s:.0f} s"
+        + (
+            f", eval progress {last['progress_mean']:.3f}, success {last['success_rate']:.2f}"
+            if last
+            else ""
+        )
+    )
+    print(f"skills: {run.path / 'skills'}; plots: {run.plots_dir}")
+    return 0
+
+
+# ------------------------------------------------------------------------------- eval, solve
+
+
+def load_skills(env: Any, source: str, fallback_scripted: bool = False) -> dict[str, Any]:
+    """Skill policies for every operator of `env` from a library dir, a run dir, or 'scripted'."""
+    from league_ms.envs.skill_env import SkillObservation
+    from league_ms.league.skills import LearnedSkill, ScriptedSkill, scripted_skills
+    from league_ms.skills.library import SkillLibrary
+
+    if source == "scripted":
+        return scripted_skills(env)
+    root = Path(source)
+    if (root / "skills").is_dir():
+        root = root / "skills"
+    library = SkillLibrary(root)
+    skills: dict[str, Any] = {}
+    for op in env.operators:
+        if op.name in library:
+            layout = SkillObservation(env, op.name).layout
+            skills[op.name] = LearnedSkill(op.name, library.load(op, layout, env.device).learner)
+        elif fallback_scripted:
+            skills[op.name] = ScriptedSkill(op.name)
+    missing = [op.name for op in env.operators if op.name not in skills]
+    if missing:
+        raise SystemExit(
+            f"league-ms: {root} has no skill for {', '.join(missing)} (has: "
+            f"{', '.join(library.names()) or 'nothing'}); pass --scripted-fallback to use "
+            f"scripted skills for those"
+        )
+    return skills
+
+
+@dataclass(frozen=True)
+class EvalCLIConfig:
+    """Evaluate skills (a run directory or a skill library) on a task's goals, without learning."""
+
+    skills: Annotated[str, tyro.conf.Positional]
+    """a run directory, a skill library, or 'scripted'"""
+    task: str = "StackAtTarget"
+    goal: tuple[str, ...] = ()
+    """goals to evaluate (default: every goal of the task)"""
+    episodes: int = 10
+    seed: int = 10_000
+    horizon: int | None = None
+    """skill horizon H (default: the task config's)"""
+    video: bool = False
+    """write a video of each goal's first episode next to the results"""
+    out: str | None = None
+    """write the results table (Markdown) here"""
+    scripted_fallback: bool = False
+
+
+def _exec_config(task_id: str, horizon: int | None):
+    league = load_league_config(task_id, None)
+    return league.execution if horizon is None else replace(league.execution, horizon=horizon)
+
+
+def eval_main(cfg: EvalCLIConfig) -> int:
+    from league_ms.envs.skill_env import make_task_env
+    from league_ms.league.evaluation import evaluate_goal
+    from league_ms.league.video import record_frames, write_video
+
+    task_id = resolve_task(cfg.task)
+    exec_cfg = _exec_config(task_id, cfg.horizon)
+    kwargs: dict[str, Any] = {}
+    if cfg.video:
+        kwargs = {"render_mode": "rgb_array", "render_backend": "cpu"}
+    env = make_task_env(task_id, **kwargs)
+    skills = load_skills(env, cfg.skills, cfg.scripted_fallback)
+    goals = cfg.goal or env.goal_names
+    rows = []
+    out_dir = (
+        Path(cfg.out).parent if cfg.out else Path(cfg.skills if cfg.skills != "scripted" else ".")
+    )
+    for goal in goals:
+        frames: list = []
+        if cfg.video:
+            env.set_goal(goal)
+            env.reset(seed=cfg.seed)
+            with record_frames(env, frames):
+                evaluate_goal(env, skills, goal, 1, cfg.seed, exec_cfg)
+            path = write_video(frames, out_dir / f"eval_{snake(task_id)}_{goal}.mp4")
+            print(f"video: {path}")
+        ev = evaluate_goal(env, skills, goal, cfg.episodes, cfg.seed, exec_cfg)
+        rows.append(ev.record())
+        print(
+            f"{task_id} goal {goal}: task progress {ev.progress_mean:.3f} "
+            f"+- {ev.progress_std:.3f}, success {ev.success_rate:.2f} over {cfg.episodes} episodes"
+        )
+    env.close()
+    if cfg.out:
+        lines = ["| goal | episodes | task progress | success |", "|---|---|---|---|"]
+        lines += [
+            f"| {r['goal']} | {r['episodes']} | {r['progress_mean']:.3f} "
+            f"+- {r['progress_std']:.3f} | {r['success_rate']:.2f} |"
+            for r in rows
+        ]
+        Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(cfg.out).write_text("\n".join(lines) + "\n")
+    return 0
+
+
+@dataclass(frozen=True)
+class SolveConfig:
+    """Plan and execute a task once, printing the plan and each skill's outcome."""
+
+    task: Annotated[str, tyro.conf.Positional] = "StackAtTarget"
+    skills: str = "scripted"
+    """a skill library / run directory, or 'scripted'"""
+    goal: str = "train"
+    seed: int = 0
+    video: str | None = None
+    """write an mp4 of the execution here"""
+    horizon: int | None = None
+    scripted_fallback: bool = False
+
+
+def solve_main(cfg: SolveConfig) -> int:
+    from league_ms.envs.skill_env import make_task_env
+    from league_ms.league.execution import try_solve_task
+    from league_ms.league.video import record_frames, write_video
+
+    task_id = resolve_task(cfg.task)
+    exec_cfg = _exec_config(task_id, cfg.horizon)
+    kwargs: dict[str, Any] = {"goal": cfg.goal}
+    if cfg.video:
+        kwargs.update(render_mode="rgb_array", render_backend="cpu")
+    env = make_task_env(task_id, **kwargs)
+    skills = load_skills(env, cfg.skills, cfg.scripted_fallback)
+    env.reset(seed=cfg.seed)
+    print(f"{task_id}, goal {cfg.goal}, seed {cfg.seed}")
+    print(f"initial state: {', '.join(sorted(map(str, env.symbolic_state(0))))}")
+    frames: list = []
+    if cfg.video:
+        with record_frames(env, frames):
+            result = try_solve_task(env, skills, exec_cfg)
+    else:
+        result = try_solve_task(env, skills, exec_cfg)
+    if 0 in result.plan_errors:
+        print(f"no plan: {result.plan_errors[0]}")
+    print(f"plan ({len(result.plans[0])} steps): {', '.join(map(str, result.plans[0]))}")
+    for a in result.attempts:
+        status = "ok" if a.success else "FAILED"
+        print(f"  {a.ground_op!s:<28} {status:<6} {a.steps:4d} steps  R_psi {a.reward:.3f}")
+    print(
+        f"success {bool(result.success[0])}, task progress {float(result.progress[0]):.3f}, "
+        f"env steps {result.env_steps}"
+    )
+    if cfg.video:
+        print(f"video: {write_video(frames, cfg.video)}")
+    env.close()
+    return 0 if bool(result.success[0]) else 1
+
+
+@dataclass(frozen=True)
+class TasksConfig:
+    """List the registered LEAGUE tasks, their operators and goals."""
+
+    verbose: bool = field(default=False)
+    """also print each operator's PRE / EFF+ / EFF-"""
+
+
+def tasks_main(cfg: TasksConfig) -> int:
+    from league_ms.envs.base import load_task_symbols
+
+    for uid, cls in registered_tasks().items():
+        symbols = load_task_symbols(Path(cls.PDDL_DIR))
+        ops = symbols.domain.operators.values()
+        print(f"{uid}  ({cls.__name__}, PDDL {cls.PDDL_DIR})")
+        print(f"  operators: {', '.join(str(op) for op in ops)}")
+        if cfg.verbose:
+            for op in ops:
+                print(f"    {op.name}: PRE {sorted(map(str, op.preconditions))}")
+                print(f"      EFF+ {sorted(map(str, op.add_effects))}")
+                print(f"      EFF- {sorted(map(str, op.delete_effects))}")
+        print(f"  goals: {', '.join(symbols.problems)}")
+    print("methods: league")
+    return 0
