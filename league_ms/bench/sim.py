@@ -6,9 +6,9 @@ of the same distribution: the LEAGUE tasks get uniform 5-DoF actions [dx, dy, dz
 (`pd_ee_target_delta_pose`) with those actions mapped by `five_dof_to_ee_delta_pose`, so the
 ratio isolates what our tasks add per step (atom tensor, operator reward, task progress, features
 in the observation). Each env resets every `episode_steps` steps; step time and reset time are
-measured apart (PegInsertionSide rebuilds its scene on every CPU reset). The envs are measured in
-interleaved rounds and the table reports medians, which keeps the comparison fair on a shared
-machine.
+measured apart (PegInsertionSide rebuilds its scene on every CPU reset). The envs take turns in
+chunks of `chunk` steps and the table reports medians over rounds, which keeps the ratios fair
+on a shared, loaded machine.
 """
 
 from __future__ import annotations
@@ -54,6 +54,8 @@ class BenchSimConfig:
     """interleaved measurement rounds; the table reports medians"""
     episode_steps: int = 100
     """steps between resets (resets are timed separately)"""
+    chunk: int = 10
+    """steps one env runs before the next env takes over (interleaving against load drift)"""
     backend: Literal["cpu", "gpu"] = "cpu"
     """physx_cpu (num_envs must be 1) or physx_cuda"""
     num_envs: int = 1
@@ -89,31 +91,36 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def _round(
-    env: gym.Env, cfg: BenchSimConfig, gen: torch.Generator, seed: int
-) -> tuple[float, float]:
-    """One round: (seconds spent in step, seconds per reset)."""
-    base = env.unwrapped
-    league = _is_league(env)
-    n, dev = base.num_envs, base.device
-    step_s, reset_s, resets = 0.0, 0.0, 0
-    for i in range(cfg.steps):
-        if i % cfg.episode_steps == 0:
+class _Timer:
+    """Steps one env in chunks and accumulates its step and reset time."""
+
+    def __init__(self, env: gym.Env, cfg: BenchSimConfig, seed: int) -> None:
+        self.env, self.cfg, self.seed = env, cfg, seed
+        self.league = _is_league(env)
+        self.gen = torch.Generator().manual_seed(seed)
+        self.i = 0
+        self.step_s = self.reset_s = 0.0
+        self.resets = 0
+
+    def run(self, n: int) -> None:
+        base = self.env.unwrapped
+        dev = base.device
+        for _ in range(n):
+            if self.i % self.cfg.episode_steps == 0:
+                _sync(dev)
+                t0 = time.perf_counter()
+                self.env.reset(seed=self.seed + self.i)
+                _sync(dev)
+                self.reset_s += time.perf_counter() - t0
+                self.resets += 1
+            a5 = torch.rand((base.num_envs, control.ACTION_DIM), generator=self.gen) * 2 - 1
+            action = (a5 if self.league else control.five_dof_to_ee_delta_pose(a5)).to(dev)
             _sync(dev)
             t0 = time.perf_counter()
-            env.reset(seed=seed + i)
+            self.env.step(action)
             _sync(dev)
-            reset_s += time.perf_counter() - t0
-            resets += 1
-        a5 = torch.rand((n, control.ACTION_DIM), generator=gen) * 2 - 1
-        action = a5 if league else control.five_dof_to_ee_delta_pose(a5)
-        action = action.to(dev)
-        _sync(dev)
-        t0 = time.perf_counter()
-        env.step(action)
-        _sync(dev)
-        step_s += time.perf_counter() - t0
-    return step_s, reset_s / max(resets, 1)
+            self.step_s += time.perf_counter() - t0
+            self.i += 1
 
 
 def main(cfg: BenchSimConfig) -> list[dict]:
@@ -130,15 +137,22 @@ def main(cfg: BenchSimConfig) -> list[dict]:
         for env_id in cfg.tasks:
             envs[env_id] = _make(env_id, cfg)
             progress.advance(bar)
-    gen = torch.Generator().manual_seed(cfg.seed)
     times: dict[str, list[tuple[float, float]]] = {k: [] for k in envs}
+    chunk = max(1, min(cfg.chunk, cfg.steps))
     with Progress(transient=True) as progress:
-        bar = progress.add_task("bench sim", total=cfg.rounds * len(envs))
+        bar = progress.add_task("bench sim", total=cfg.rounds * cfg.steps * len(envs))
         for r in range(cfg.rounds):
-            for env_id, env in envs.items():
-                progress.update(bar, description=f"round {r + 1}: {env_id}")
-                times[env_id].append(_round(env, cfg, gen, cfg.seed + 1000 * r))
-                progress.advance(bar)
+            timers = {k: _Timer(e, cfg, cfg.seed + 1000 * r) for k, e in envs.items()}
+            done = 0
+            while done < cfg.steps:  # interleave chunks so load changes hit every env alike
+                n = min(chunk, cfg.steps - done)
+                for env_id, timer in timers.items():
+                    progress.update(bar, description=f"round {r + 1}: {env_id}")
+                    timer.run(n)
+                    progress.advance(bar, n)
+                done += n
+            for env_id, t in timers.items():
+                times[env_id].append((t.step_s, t.reset_s / max(t.resets, 1)))
     rows = []
     n = cfg.num_envs
     for env_id, env in envs.items():
