@@ -37,6 +37,14 @@ def _reduce(turn: torch.Tensor, period: float) -> torch.Tensor:
     return turn - torch.round(turn / period) * period
 
 
+def _comfortable(yaw: torch.Tensor, period: float, point: torch.Tensor) -> torch.Tensor:
+    """Of the yaws equal to `yaw` modulo `period`, the one nearest the heading of `point` [N, 3]
+    from the robot base: there the wrist is near the middle of its range. Choosing relative to
+    the current yaw instead lets successive skills wind the last joint onto its limit."""
+    heading = torch.atan2(point[:, 1], point[:, 0])
+    return nearest_symmetric_yaw(heading, yaw, period)
+
+
 class _HandleSkill(WaypointSkill):
     """Grasp the handle bar of cabinet args[:, 0] and move it to extension `target(ext)`."""
 
@@ -53,7 +61,7 @@ class _HandleSkill(WaypointSkill):
         axis = local_x_axis(hq)  # pull direction
         ext = s.extra["ext"][s.env_arange, env._cs(cab)][:, 0]
         _, ctrl_yaw = self.controller_target()
-        yaw = nearest_symmetric_yaw(ctrl_yaw, yaw_of(hq) + math.pi / 2, math.pi)
+        yaw = _comfortable(yaw_of(hq) + math.pi / 2, math.pi, hp)
         goal_ext = self.target_extension(env.config.cabinet.travel)
         goal = hp + (goal_ext - ext)[:, None] * axis
         above = hp + torch.tensor([0.0, 0.0, c.approach_height], device=hp.device)
@@ -125,10 +133,12 @@ class PlaceInDrawer(WaypointSkill):
 
 class InsertHolder(WaypointSkill):
     """InsertHolder(?o, ?m): carry the pod over the holder, square it to the cavity, lower it
-    until its lower part is inside the mouth, release it into the holder, rise.
+    onto the mouth, let it drop into the holder, rise.
 
-    The fingers hold the pod's upper half and cannot enter the cavity, so the pod is let go
-    with its bottom `entry` below the mouth; the cavity walls guide the last centimetres.
+    The fingertips reach only 1.1 cm below the TCP (the pod's centre) and cannot enter the
+    cavity, so the pod is let go with its bottom `release_height` above the mouth, lined up
+    within the 6 mm clearance. The fingers close along the machine's y axis (the hinge axis),
+    which keeps the Panda's 20 cm palm beside the open lid instead of over it.
     """
 
     operator = "InsertHolder"
@@ -137,11 +147,11 @@ class InsertHolder(WaypointSkill):
     def __init__(
         self,
         env: ArticulatedTaskEnv,
-        entry: float = 0.012,
+        release_height: float = 0.003,
         config: ScriptedSkillConfig | None = None,
     ) -> None:
         super().__init__(env, config)
-        self.entry = entry
+        self.release_height = release_height
 
     def phases(self, s: StepState, args: torch.Tensor) -> list[Phase]:
         c, env = self.cfg, self.env
@@ -149,8 +159,13 @@ class InsertHolder(WaypointSkill):
         pod = s.take(s.pose, o)[:, 0]
         mouth = s.take(s.pose, m)[:, 0]
         rest = env._rest[env._gs(o)][:, 0]
-        turn = _reduce(wrap_angle(yaw_of(mouth[:, 3:]) - yaw_of(pod[:, 3:])), math.pi / 2)
-        yaw = yaw_of(s.tcp[:, 3:]) + turn
+        # the palm (20 cm along the finger axis) must lie along the hinge, clear of the open lid:
+        # turn the TCP onto the machine's axes modulo pi, then square the pod modulo pi/2
+        tcp_yaw = yaw_of(s.tcp[:, 3:])
+        target = _comfortable(yaw_of(mouth[:, 3:]), math.pi, mouth[:, :3])
+        turn = wrap_angle(target - tcp_yaw)
+        turn = turn + _reduce(wrap_angle(target - yaw_of(pod[:, 3:]) - turn), math.pi / 2)
+        yaw = tcp_yaw + turn
         offset = s.tcp[:, :3] - pod[:, :3]
         z = torch.tensor([0.0, 0.0, 1.0], device=pod.device)
         centre = mouth[:, :3] + offset
@@ -160,12 +175,13 @@ class InsertHolder(WaypointSkill):
         return [
             Phase(self._rise(s), ctrl_yaw, _CLOSED, 0.02, yaw_tol=_ANY),
             Phase(high, yaw, _CLOSED, 0.01),
-            Phase(centre + (rest + 0.01)[:, None] * z, yaw, _CLOSED, 0.003, max_step=c.slow_step),
+            Phase(centre + (rest + 0.015)[:, None] * z, yaw, _CLOSED, 0.004),
             Phase(
-                centre + (rest - self.entry)[:, None] * z,
+                centre + (rest + self.release_height)[:, None] * z,
                 yaw,
                 _CLOSED,
-                0.004,
+                0.0025,
+                dwell=3,
                 max_step=c.slow_step,
             ),
             Phase(self._hold(s), ctrl_yaw, _OPEN, 1.0, dwell=c.grip_steps, yaw_tol=_ANY),
@@ -211,7 +227,7 @@ class CloseLid(WaypointSkill):
         m = args[:, :1]
         holder = s.take(s.pose, m)[:, 0]
         angle = s.extra["lid_angle"]
-        yaw = nearest_symmetric_yaw(yaw_of(s.tcp[:, 3:]), yaw_of(holder[:, 3:]), math.pi)
+        yaw = _comfortable(yaw_of(holder[:, 3:]), math.pi, holder[:, :3])
         top = g.lid_length + 0.06  # above the open lid's free edge
         behind = from_local(
             holder,
@@ -226,7 +242,7 @@ class CloseLid(WaypointSkill):
         push = self._point(holder, push_to, self.radius, 0.012)
         press = self._point(holder, torch.zeros_like(angle), g.lid_length / 2, 0.012)
         return [
-            Phase(high, yaw, _CLOSED, 0.02, yaw_tol=_ANY),
+            Phase(high, yaw, _HALF, 0.02, yaw_tol=_ANY),  # let go of whatever the hand holds
             Phase(behind, yaw, _CLOSED, 0.015),
             Phase(start, yaw, _CLOSED, 0.008),
             Phase(push, yaw, _CLOSED, 0.012, max_step=c.max_step / 2),
