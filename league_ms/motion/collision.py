@@ -128,6 +128,9 @@ class CollisionChecker:
             "relaxed": self._make_data(-self.config.contact_tolerance),
         }
         self._levers = self._joint_levers()
+        tcp_frame = self.model.frames[robot.tcp_frame_id]
+        self._tcp_joint = tcp_frame.parentJoint
+        self._tcp_in_joint = tcp_frame.placement.translation.copy()
         self.start_points = self.points(scene.arm_qpos)
         self.goal_points: list[np.ndarray] = []
 
@@ -176,12 +179,13 @@ class CollisionChecker:
     def points(self, arm_q: np.ndarray) -> np.ndarray:
         """[6, 3] positions of joints 3-7 and the TCP: where the arm is, for relax regions."""
         q = self.robot.full_q(arm_q, self.finger_q)
-        pin.framesForwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, q)
         return self._points_from_data()
 
     def _points_from_data(self) -> np.ndarray:
+        """Points from the joint placements of the last FK (collision calls update only oMi)."""
         pts = [self.data.oMi[j].translation for j in range(3, 8)]
-        pts.append(self.data.oMf[self.robot.tcp_frame_id].translation)
+        pts.append(self.data.oMi[self._tcp_joint].act(self._tcp_in_joint))
         return np.array(pts)
 
     def set_goals(self, goals: list[np.ndarray]) -> None:

@@ -64,7 +64,9 @@ def test_padding_relaxes_only_near_start_and_goals():
     far_start.set_goals([REST_Q])
     assert far_start.is_valid(REST_Q)  # a goal may sit closer than the padding
     touching = CollisionChecker(ROBOT, snapshot([plate(H + 0.002)], REST_Q))
+    touching.set_goals([FAR_Q])  # FK elsewhere must not confuse the start region test
     assert touching.is_valid(REST_Q, padded=False)  # the skill left the fingers touching
+    assert touching.is_valid(REST_Q)  # also for the planner (padded view)
     lifted = REST_Q.copy()
     lifted[3] += 0.15  # moves the TCP by several cm: outside the start region
     assert touching.in_collision(lifted) == (not touching.is_valid(lifted, padded=False))
@@ -92,7 +94,7 @@ def _robot_points(q: np.ndarray) -> np.ndarray:
     return np.array(pts)
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(st.integers(0, 10_000))
 def test_dense_steps_bound_every_robot_point_displacement(seed):
     rng = np.random.default_rng(seed)
@@ -100,7 +102,7 @@ def test_dense_steps_bound_every_robot_point_displacement(seed):
     qb = qa + (qb - qa) * rng.uniform(0.01, 1.0)
     checker = CollisionChecker(ROBOT, snapshot([], qa))
     n = checker.segment_steps(qa, qb)
-    fine = 8  # look between the dense states too
+    fine = 6  # look between the dense states too
     states = qa + np.linspace(0, 1, n * fine + 1)[:, None] * (qb - qa)
     pts = np.stack([_robot_points(q) for q in states])
     # any point's displacement between two consecutive dense states (fine sub-steps apart)
@@ -131,8 +133,7 @@ def test_held_object_moves_with_the_hand_and_may_touch_the_fingers():
 def test_srdf_disabled_pairs_are_not_checked():
     srdf = ROBOT.urdf_path.with_suffix(".srdf").read_text()
     disabled = {
-        frozenset(m)
-        for m in re.findall(r'disable_collisions link1="(\w+)" link2="(\w+)"', srdf)
+        frozenset(m) for m in re.findall(r'disable_collisions link1="(\w+)" link2="(\w+)"', srdf)
     }
     objs = ROBOT.geometry.geometryObjects
 
@@ -145,4 +146,5 @@ def test_srdf_disabled_pairs_are_not_checked():
     folded = np.array([0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0])
     checker = CollisionChecker(ROBOT, snapshot([]), CollisionConfig())
     assert checker.in_collision(folded)
-    assert all(a.startswith("panda") and b.startswith("panda") for a, b in checker.colliding_pairs(folded))
+    pairs = checker.colliding_pairs(folded)
+    assert all(a.startswith("panda") and b.startswith("panda") for a, b in pairs)

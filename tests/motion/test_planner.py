@@ -37,6 +37,10 @@ def target(p, yaw=0.0, height=0.04):
     return approach_pose(obj, yaw, height)
 
 
+AROUND_WALL = ApproachRequest(snapshot([TABLE, WALL], START), target([0.5, 0.25, 0.02]))
+"""From one side of the wall to 4 cm above a point on the other side."""
+
+
 def test_approach_pose_points_the_gripper_down_above_the_object():
     obj = np.eye(4)
     c, s = np.cos(0.7), np.sin(0.7)
@@ -46,7 +50,8 @@ def test_approach_pose_points_the_gripper_down_above_the_object():
     np.testing.assert_allclose(pose[:3, 3], [0.4, 0.1, 0.06])
     np.testing.assert_allclose(pose[:3, 2], [0, 0, -1], atol=1e-12)  # approach axis down
     assert object_yaw(pose) == pytest.approx(0.7)
-    np.testing.assert_allclose(ROBOT.tcp_pose(REST_Q, OPEN)[:3, :3], target([0, 0, 0])[:3, :3], atol=1e-9)
+    rest = ROBOT.tcp_pose(REST_Q, OPEN)[:3, :3]  # yaw 0 is ManiSkill's rest orientation
+    np.testing.assert_allclose(rest, target([0, 0, 0])[:3, :3], atol=1e-9)
 
 
 def test_ik_reaches_the_pose_within_joint_limits():
@@ -81,7 +86,7 @@ def test_plan_goes_around_a_wall_and_passes_the_dense_check():
 @pytest.mark.parametrize("planner", ["BKPIECE1", "KPIECE1", "AORRTC"])
 def test_other_ompl_planners_work(planner):
     cfg = ApproachConfig(planner=PlannerConfig(planner=planner, time_limit=5.0))
-    res = plan_approach(ApproachRequest(snapshot([TABLE, WALL], START), target([0.5, 0.25, 0.02])), cfg)
+    res = plan_approach(AROUND_WALL, cfg)
     assert res.status is MotionStatus.SUCCESS, res.message
 
 
@@ -105,7 +110,7 @@ def test_unreachable_target_is_ik_failed():
 @pytest.mark.parametrize("limit", [0.0, 1e-9, 1e-4])
 def test_near_zero_time_limit_is_timeout(limit):
     cfg = ApproachConfig(planner=PlannerConfig(time_limit=limit))
-    res = plan_approach(ApproachRequest(snapshot([TABLE, WALL], START), target([0.5, 0.25, 0.02])), cfg)
+    res = plan_approach(AROUND_WALL, cfg)
     assert res.status is MotionStatus.TIMEOUT, res.message
     assert res.path is None
 
@@ -122,7 +127,10 @@ def test_worker_pool_matches_inline_planning():
     snaps = [snapshot([TABLE, WALL], START), snapshot([TABLE], START)]
     reqs = [ApproachRequest(s, target([0.5, 0.25, 0.02])) for s in snaps]
     reqs.append(ApproachRequest(snaps[1], target([2.0, 0.0, 0.0])))
-    reqs = [dataclasses.replace(r, scene=dataclasses.replace(r.scene, env_idx=i)) for i, r in enumerate(reqs)]
+    reqs = [
+        dataclasses.replace(r, scene=dataclasses.replace(r.scene, env_idx=i))
+        for i, r in enumerate(reqs)
+    ]
     pooled = plan_approaches(reqs, workers=2)
     inline = plan_approaches(reqs, workers=0)
     assert [r.status for r in pooled] == [r.status for r in inline]

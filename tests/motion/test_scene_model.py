@@ -89,9 +89,7 @@ def test_physx_shape_converts_to_the_same_solid(shape, inside, outside):
 
 @pytest.fixture(scope="module")
 def stack_env():
-    env = gym.make(
-        "StackCube-v1", obs_mode="state", render_backend="none", robot_uids="panda"
-    )
+    env = gym.make("StackCube-v1", obs_mode="state", render_backend="none", robot_uids="panda")
     yield env
     env.close()
 
@@ -106,7 +104,8 @@ def test_stackcube_snapshot_reads_cubes_table_and_robot_state(stack_env):
     cube = next(s for s in snap.shapes if s.owner == "cubeA")
     np.testing.assert_allclose(cube.size, [0.02] * 3, atol=1e-6)
     world = snap.base_pose @ cube.pose
-    np.testing.assert_allclose(world, pose_to_matrix(base.cubeA.pose.raw_pose[0].numpy()), atol=1e-6)
+    expected = pose_to_matrix(base.cubeA.pose.raw_pose[0].numpy())
+    np.testing.assert_allclose(world, expected, atol=1e-6)
     qpos = base.agent.robot.get_qpos()[0].numpy()
     np.testing.assert_allclose(snap.arm_qpos, qpos[:7], atol=1e-6)
     np.testing.assert_allclose(snap.finger_qpos, qpos[7:], atol=1e-6)
