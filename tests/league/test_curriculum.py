@@ -1,0 +1,103 @@
+"""SKILLCURRICULUM (Alg. 1) end to end on a tiny budget, resumption, and config errors.
+
+Place runs as the scripted skill (a stand-in for a learned one); Pick is a fresh SAC learner, so
+it fails, its failure state is recorded, it is scheduled for training from that state, and the
+round is evaluated: every stage of the loop runs in about a minute on two cores.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from league_ms.config import ConfigError, dump_config, load_config
+from league_ms.league.commands import TrainConfig, load_league_config, train_main
+from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
+from league_ms.league.curriculum import run_curriculum
+from league_ms.league.execution import ExecutionConfig
+from league_ms.league.runs import RunDir
+from league_ms.skills.checkpoint import CheckpointError
+from league_ms.skills.library import SkillLibrary
+from league_ms.skills.sac import SACConfig
+
+TINY = LeagueConfig(
+    task="StackAtTarget-v0",
+    execution=ExecutionConfig(horizon=15, approach="none"),
+    curriculum=CurriculumConfig(
+        episodes_per_round=1,
+        train_steps=60,
+        max_rounds=1,
+        workers=1,
+        asynchronous=False,
+        scripted=("Place",),
+    ),
+    sac=SACConfig(hidden=(16, 16), learning_starts=20, buffer_size=500, batch_size=16),
+    eval=EvalConfig(episodes=1, every_rounds=1),
+)
+
+
+@pytest.fixture(scope="module")
+def first_round(tmp_path_factory):
+    run = RunDir.create(tmp_path_factory.mktemp("runs"), TINY.task, "league", 0, dump_config(TINY))
+    state = run_curriculum(TINY, run, progress=False)
+    return run, state
+
+
+def test_one_round_plans_executes_records_trains_and_evaluates(first_round) -> None:
+    run, state = first_round
+    records = run.metrics()
+    kinds = [r["kind"] for r in records]
+    assert kinds == ["round", "eval"]
+    rnd, ev = records
+    assert rnd["failures"] == {"Pick": 1} and rnd["trained"] == ["Pick"]
+    assert rnd["skills"]["Pick"]["attempts"] == 1 and rnd["skills"]["Pick"]["successes"] == 0
+    assert 0.0 <= rnd["skills"]["Pick"]["proficiency"] < 1.0
+    # the failure state went into Pick's pool, and K training steps were spent on it
+    assert len(state.pools["Pick"]) == 1
+    assert state.learners["Pick"].env_steps == TINY.curriculum.train_steps
+    assert state.env_steps == rnd["step"] > TINY.curriculum.train_steps
+    assert ev["goal"] == "train" and 0.0 <= ev["progress_mean"] < 1.0
+    # the trained skill is in the run's library, the run checkpointed
+    assert SkillLibrary(run.path / "skills").names() == ["Pick"]
+    assert run.latest_checkpoint.is_file()
+    meta = json.loads((run.path / "meta.json").read_text())
+    assert meta["packages"]["torch"] and meta["git_revision"]
+
+
+def test_resume_continues_without_gap_or_repeat(first_round) -> None:
+    run, state = first_round
+    # a run killed after logging past its last checkpoint: the stray record must not survive
+    run.log({"kind": "round", "round": 99, "step": 10**9})
+    more = replace(TINY, curriculum=replace(TINY.curriculum, max_rounds=2))
+    resumed = run_curriculum(more, run, resume=True, progress=False)
+    rounds = [r for r in run.metrics() if r["kind"] == "round"]
+    assert [r["round"] for r in rounds] == [1, 2]
+    assert rounds[1]["step"] > rounds[0]["step"] == state.env_steps
+    assert rounds[1]["episodes"] == 2 and resumed.round == 2
+    assert resumed.learners["Pick"].env_steps == 2 * TINY.curriculum.train_steps
+
+
+def test_corrupt_checkpoint_is_refused(tmp_path) -> None:
+    run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(TINY))
+    run.checkpoint_dir.mkdir()
+    run.latest_checkpoint.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"latest\.ckpt"):
+        run_curriculum(TINY, run, resume=True, progress=False)
+
+
+def test_bad_config_key_is_rejected_with_its_name(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("curriculum:\n  episodes_per_round: 2\n  train_step: 10\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml:3: unknown key 'curriculum\.train_step'"):
+        load_config(bad, LeagueConfig)
+    with pytest.raises(ConfigError, match=r"unknown key 'execution\.horizn'"):
+        load_league_config("StackAtTarget-v0", None, ("execution.horizn=5",))
+    assert train_main(TrainConfig(task="StackAtTarget", config=str(bad), progress=False)) == 2
+    assert "curriculum.train_step" in capsys.readouterr().err
+
+
+def test_shipped_task_configs_load() -> None:
+    cfg = load_league_config("StackAtTarget-v0", None)
+    assert cfg.task == "StackAtTarget-v0" and cfg.curriculum.episodes_per_round >= 1

@@ -1,0 +1,68 @@
+"""TRYSOLVETASK (Alg. 2): plans, executes, verifies and records failures with their start states."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from league_ms.envs.skill_env import make_task_env
+from league_ms.league.execution import ExecutionConfig, try_solve_task
+from league_ms.league.skills import scripted_skills
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = make_task_env("StackAtTarget-v0")
+    yield e
+    e.close()
+
+
+def test_scripted_skills_solve_the_blocking_case(env) -> None:
+    env.reset(seed=1)  # the top cube starts on the target: the plan first moves it away
+    result = try_solve_task(env, scripted_skills(env), ExecutionConfig(horizon=150))
+    plan = [str(op) for op in result.plans[0]]
+    assert plan[:2] == ["Pick(cube2, target)", "Place(cube2, table)"] and len(plan) == 6
+    assert bool(result.success[0]) and float(result.progress[0]) == pytest.approx(1.0)
+    assert [a.success for a in result.attempts] == [True] * 6
+    assert all(a.reward == pytest.approx(1.0) for a in result.attempts)
+    assert not result.failures and result.env_steps > sum(a.steps for a in result.attempts)
+
+
+def test_failure_records_the_state_before_the_skill(env) -> None:
+    env.reset(seed=0)
+    before_atoms = env.symbolic_state(0)
+    result = try_solve_task(env, scripted_skills(env), ExecutionConfig(horizon=3))
+    assert not bool(result.success[0])
+    assert len(result.failures) == 1 and len(result.attempts) == 1
+    failure = result.failures[0]
+    assert failure.operator == "Pick" and failure.reason == "horizon"
+    assert failure.ground_op == result.plans[0][0]
+    # the recorded state is where the skill started: restoring it gives the initial atoms back
+    # and the skill's preconditions hold there
+    env.set_state_dict(failure.state, torch.tensor([0]))
+    restored = env.symbolic_state(0)
+    assert restored == before_atoms
+    assert failure.ground_op.applicable(restored)
+
+
+def test_retry_policy_retries_then_gives_up(env) -> None:
+    env.reset(seed=0)
+    cfg = ExecutionConfig(horizon=2, on_failure="retry", max_retries=2, approach="none")
+    result = try_solve_task(env, scripted_skills(env), cfg)
+    assert len(result.failures) == 3  # the first try and two retries
+    assert {f.operator for f in result.failures} == {"Pick"}
+
+
+def test_missing_skill_is_named(env) -> None:
+    env.reset(seed=0)
+    skills = scripted_skills(env)
+    del skills["Place"]
+    with pytest.raises(KeyError, match="Place"):
+        try_solve_task(env, skills)
+
+
+def test_bad_execution_config_is_refused() -> None:
+    with pytest.raises(ValueError, match="on_failure"):
+        ExecutionConfig(on_failure="panic")
+    with pytest.raises(ValueError, match="horizon"):
+        ExecutionConfig(horizon=0)
