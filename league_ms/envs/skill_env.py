@@ -11,7 +11,8 @@ Pick(cube1, table) or Pick(cube2, target). Then
 * reward = R_psi(x, op) in [0, 1] (`env.operator_reward`), see `RewardMode` for how it is fed;
 * success = op's expected effects hold in the parsed state (`env.effects_hold`); the episode
   terminates there, or is truncated after the skill horizon H;
-* action = the 5-DoF [dx, dy, dz, dyaw, grip] in [-1, 1] (league_ms.envs.control);
+* action = the 5-DoF [dx, dy, dz, dyaw, grip] (league_ms.envs.control), advertised as the box
+  `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`);
 * optionally a transition primitive at reset brings the TCP 0.04 m above op's object first:
   `ScriptedApproach` (waypoints on the 5-DoF controller) or `MotionApproach` (OMPL, from
   league_ms.motion).
@@ -110,14 +111,30 @@ class SkillEnvConfig:
     """Which operator parameter's object the approach goes to (0: Pick's ?c)."""
     approach_max_steps: int = 80
     """Control steps the scripted approach may take before giving up (the env stays put)."""
+    action_bound: tuple[float, float, float, float, float] = (0.25, 0.25, 0.25, 0.5, 1.0)
+    """Per-channel bound b of the skill's action box [-b, b] inside the 5-DoF box [-1, 1].
+
+    The 5-DoF controller moves its target up to 0.1 m per step (2 m/s at 20 Hz), far faster
+    than the arm follows, so full-range exploration winds the target tens of centimetres ahead
+    of the TCP. 0.25 caps translation at 2.5 cm per step (the scripted skills' speed) and 0.5 the
+    yaw at 0.05 rad per step. The learners map their [-1, 1] outputs onto this box
+    (`action_low`/`action_high`) and save it with their weights, so an executed skill keeps it."""
     autoreset: bool = True
     """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
 
     def __post_init__(self) -> None:
         self.reward_mode = RewardMode(self.reward_mode)
         self.approach = ApproachMode(self.approach)
+        self.action_bound = tuple(float(b) for b in self.action_bound)  # type: ignore[assignment]
         if self.horizon < 1:
             raise SkillEnvError(f"SkillEnvConfig.horizon={self.horizon} must be >= 1")
+        if len(self.action_bound) != control.ACTION_DIM or not all(
+            0.0 < b <= 1.0 for b in self.action_bound
+        ):
+            raise SkillEnvError(
+                f"SkillEnvConfig.action_bound={self.action_bound} needs {control.ACTION_DIM} "
+                "values in (0, 1]"
+            )
         if self.reward_mode is RewardMode.ABSORBING and not self.terminate_on_success:
             raise SkillEnvError(
                 "reward_mode='absorbing' needs terminate_on_success=True (success is the "
@@ -441,14 +458,7 @@ class SkillEnv:
             raise SkillEnvError(
                 f"SkillEnv acts with the 5-DoF action; env control_mode is {env.control_mode!r}"
             )
-        if pool.operator != cfg.operator:
-            raise SkillEnvError(
-                f"SkillEnv for {cfg.operator} got a start-state pool of {pool.operator}"
-            )
-        if not len(pool):
-            raise SkillEnvError(f"start-state pool of {cfg.operator} is empty")
         self.env = env
-        self.pool = pool
         self.extract = SkillObservation(env, cfg.operator, cfg.full_state)
         self.operator = self.extract.operator
         self.layout = self.extract.layout
@@ -456,15 +466,11 @@ class SkillEnv:
         self.obs_dim = self.layout.dim
         self.act_dim = control.ACTION_DIM
         self.device = env.device
-        self.action_low = -torch.ones(self.act_dim, device=self.device)
-        self.action_high = torch.ones(self.act_dim, device=self.device)
+        self.action_high = torch.tensor(cfg.action_bound, device=self.device)
+        self.action_low = -self.action_high
         self.approach = approach if approach is not None else make_approach(cfg, seed)
         dev = self.device
-        self._entry_ops = torch.tensor(
-            [env.ground_operator_index[op] for op in pool.ground_operators(env)], device=dev
-        )
-        self._entry_approached = pool.approached_mask().to(dev)
-        self._states = pool.rows(torch.arange(len(pool)), dev)
+        self.set_pool(pool)
         li = env.operators.index(self.operator)
         self.instance_ops = (env._op_lifted == li).nonzero()[:, 0]
         """Ids (into env.ground_operators) of all ground instances of the lifted operator."""
@@ -485,6 +491,25 @@ class SkillEnv:
         """[N] whether the episode's transition primitive reached its pose (True if none ran)."""
 
     # ---------------------------------------------------------------------------------- API
+
+    def set_pool(self, pool: StartStatePool) -> None:
+        """Reset from `pool` from now on (the env copies its rows to env.device once, so rows
+        added to a pool later are seen only after calling this again)."""
+        if pool.operator != self.cfg.operator:
+            raise SkillEnvError(f"SkillEnv for {self.cfg.operator} got a pool of {pool.operator}")
+        if not len(pool):
+            raise SkillEnvError(f"start-state pool of {self.cfg.operator} is empty")
+        try:
+            ops = pool.ground_operators(self.env)
+        except StartStateError as e:
+            raise SkillEnvError(str(e)) from e
+        dev = self.device
+        self.pool = pool
+        self._entry_ops = torch.tensor(
+            [self.env.ground_operator_index[op] for op in ops], device=dev
+        )
+        self._entry_approached = pool.approached_mask().to(dev)
+        self._states = pool.rows(torch.arange(len(pool)), dev)
 
     def reset(self, seed: int | None = None) -> torch.Tensor:
         """Reset every env from the pool; [N, obs_dim] observations."""
@@ -648,7 +673,8 @@ class SkillGymEnv(gym.Env):
         )
         d = self.inner.obs_dim
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.inner.act_dim,), np.float32)
+        high = np.asarray(skill.action_bound, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-high, high, dtype=np.float32)
 
     @property
     def layout(self) -> ObservationLayout:
