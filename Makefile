@@ -24,7 +24,7 @@ test-gpu: $(STAMP)
 	$(PY) -m pytest -m gpu $(PYTEST_ARGS)
 
 demo: $(STAMP)
-	$(VENV)/bin/league-ms plan examples/pddl/stow_hammer/domain.pddl examples/pddl/stow_hammer/problem.pddl
+	$(VENV)/bin/league-ms demo
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "train": ("league_ms.league.commands", "TrainConfig", "train_main", "train skills (LEAGUE)"),
     "eval": ("league_ms.league.commands", "EvalCLIConfig", "eval_main", "evaluate skills per goal"),
     "solve": ("league_ms.league.commands", "SolveConfig", "solve_main", "plan + execute once"),
+    "demo": ("league_ms.league.commands", "DemoConfig", "demo_main", "the shipped-skills demo"),
 }
 BENCH: dict[str, tuple[str, str, str, str]] = {
     "plan": (

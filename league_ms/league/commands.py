@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
+import torch
 import tyro
 
 from league_ms.config import ConfigError, apply_overrides, dump_config, load_config
@@ -132,6 +133,9 @@ def train_main(cfg: TrainConfig) -> int:
         print(f"league-ms train: error: {e}", file=sys.stderr)
         return 2
     print(f"run directory: {run.path}")
+    if league.sim_backend == "cpu":
+        # the learner shares the cores with the env workers; one thread each is fastest
+        torch.set_num_threads(1)
     state = run_curriculum(league, run, resume=cfg.resume is not None, progress=cfg.progress)
     records = run.metrics()
     plot_progress(records, run.plots_dir / "progress.png", f"LEAGUE {league.task}")
@@ -328,4 +332,88 @@ def tasks_main(cfg: TasksConfig) -> int:
                 print(f"      EFF- {sorted(map(str, op.delete_effects))}")
         print(f"  goals: {', '.join(symbols.problems)}")
     print("methods: league")
+    return 0
+
+
+# ------------------------------------------------------------------------------------ demo
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """The demo: shipped StackAtTarget skills solve seeded episodes; a video and a plot."""
+
+    skills: str = "skills/stack_at_target"
+    """the skill library to load"""
+    task: str = "StackAtTarget"
+    episodes: int = 10
+    seed: int = 0
+    out: str = "demo"
+    """folder for stack_at_target.mp4 and progress.png"""
+    video: bool = True
+    resolution: int = 320
+    """video frame size (px); rendering runs on the CPU here"""
+
+
+def demo_main(cfg: DemoConfig) -> int:
+    from league_ms.envs.skill_env import make_task_env
+    from league_ms.league.evaluation import evaluate_goal
+    from league_ms.league.plots import plot_episode_progress
+    from league_ms.league.video import record_frames, write_video
+
+    task_id = resolve_task(cfg.task)
+    if cfg.skills != "scripted" and not Path(cfg.skills).is_dir():
+        print(
+            f"league-ms demo: no skill library at {cfg.skills}; train one with "
+            f"`league-ms train {cfg.task}` and point --skills at its run's skills/ folder",
+            file=sys.stderr,
+        )
+        return 2
+    exec_cfg = _exec_config(task_id, None)
+    out = Path(cfg.out)
+    kwargs: dict[str, Any] = {}
+    if cfg.video:
+        size = {"width": cfg.resolution, "height": cfg.resolution}
+        kwargs = {
+            "render_mode": "rgb_array",
+            "render_backend": "cpu",
+            "human_render_camera_configs": size,
+        }
+    env = make_task_env(task_id, **kwargs)
+    skills = load_skills(env, cfg.skills)
+    print(f"{task_id}: skills {', '.join(skills)} from {cfg.skills}")
+
+    def report(done: int, result: Any) -> None:
+        plan = ", ".join(map(str, result.plans[0]))
+        print(
+            f"  episode {done:2d} (seed {cfg.seed + done - 1}): progress "
+            f"{float(result.progress[0]):.2f}, success {bool(result.success[0])}  [{plan}]"
+        )
+
+    frames: list = []
+    if cfg.video:  # the first episode is filmed (every simulator step, approach included)
+        with record_frames(env, frames):
+            first = evaluate_goal(env, skills, env.goal_name, 1, cfg.seed, exec_cfg, report)
+        rest = evaluate_goal(
+            env,
+            skills,
+            env.goal_name,
+            cfg.episodes - 1,
+            cfg.seed + 1,
+            exec_cfg,
+            lambda d, r: report(d + 1, r),
+        )
+        progress, success = first.progress + rest.progress, first.success + rest.success
+    else:
+        ev = evaluate_goal(env, skills, env.goal_name, cfg.episodes, cfg.seed, exec_cfg, report)
+        progress, success = ev.progress, ev.success
+    env.close()
+    mean = sum(progress) / len(progress)
+    print(
+        f"task progress {mean:.3f} (mean over {len(progress)} episodes), "
+        f"success {sum(success)}/{len(success)}"
+    )
+    plot = plot_episode_progress(progress, success, out / "progress.png", f"{task_id} demo")
+    print(f"plot: {plot}")
+    if cfg.video:
+        print(f"video: {write_video(frames, out / f'{snake(task_id)}.mp4')}")
     return 0

@@ -75,3 +75,20 @@ def _save(fig: Any, out: str | Path) -> Path:
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+def plot_episode_progress(
+    progress: Sequence[float], success: Sequence[bool], out: str | Path, title: str = ""
+) -> Path:
+    """One bar per evaluated episode: its task progress, green where the goal was reached."""
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    colors = ["tab:green" if s else "tab:orange" for s in success]
+    ax.bar(range(1, len(progress) + 1), progress, color=colors)
+    mean = sum(progress) / max(len(progress), 1)
+    ax.axhline(mean, color="k", ls="--", lw=1, label=f"mean {mean:.2f}")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("task progress")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(title or "task progress per episode")
+    ax.legend(loc="lower right")
+    return _save(fig, out)
