@@ -4,7 +4,9 @@ Each module holds one task class (a `league_ms.envs.LeagueTaskEnv` subclass) and
 domain and goals from `tasks/pddl/<task>/`.
 """
 
+from tasks.make_coffee import MakeCoffeeEnv
 from tasks.peg_in_hole import PegInHoleEnv
 from tasks.stack_at_target import StackAtTargetEnv
+from tasks.stow_hammer import StowHammerEnv
 
-__all__ = ["PegInHoleEnv", "StackAtTargetEnv"]
+__all__ = ["MakeCoffeeEnv", "PegInHoleEnv", "StackAtTargetEnv", "StowHammerEnv"]
