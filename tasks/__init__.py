@@ -10,3 +10,7 @@ from tasks.stack_at_target import StackAtTargetEnv
 from tasks.stow_hammer import StowHammerEnv
 
 __all__ = ["MakeCoffeeEnv", "PegInHoleEnv", "StackAtTargetEnv", "StowHammerEnv"]
+from tasks.stack_three_at_target import StackThreeAtTargetEnv
+from tasks.stow_object import StowObjectEnv
+
+__all__ += ["StackThreeAtTargetEnv", "StowObjectEnv"]

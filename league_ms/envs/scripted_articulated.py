@@ -66,7 +66,7 @@ class _HandleSkill(WaypointSkill):
         goal = hp + (goal_ext - ext)[:, None] * axis
         above = hp + torch.tensor([0.0, 0.0, c.approach_height], device=hp.device)
         return [
-            Phase(self._rise(s), ctrl_yaw, _HALF, 0.02, yaw_tol=_ANY),
+            Phase(self._rise(s), ctrl_yaw, _OPEN, 0.02, yaw_tol=_ANY),  # let go of anything
             Phase(above, yaw, _HALF, 0.01),
             Phase(hp, yaw, _HALF, 0.004, max_step=c.max_step / 2),
             Phase(self._hold(s), yaw, _CLOSED, 1.0, dwell=c.grip_steps, yaw_tol=_ANY),
@@ -242,7 +242,7 @@ class CloseLid(WaypointSkill):
         push = self._point(holder, push_to, self.radius, 0.012)
         press = self._point(holder, torch.zeros_like(angle), g.lid_length / 2, 0.012)
         return [
-            Phase(high, yaw, _HALF, 0.02, yaw_tol=_ANY),  # let go of whatever the hand holds
+            Phase(high, yaw, _OPEN, 0.02, yaw_tol=_ANY),  # let go of whatever the hand holds
             Phase(behind, yaw, _CLOSED, 0.015),
             Phase(start, yaw, _CLOSED, 0.008),
             Phase(push, yaw, _CLOSED, 0.012, max_step=c.max_step / 2),
