@@ -1,0 +1,11 @@
+"""StackAtTarget with LEAGUE: train on a small budget, evaluate every goal, save a video.
+
+python examples/stack_at_target.py --budget 20000
+"""
+
+import tyro
+
+from league_ms.league.example import ExampleConfig, run_example
+
+if __name__ == "__main__":
+    run_example("StackAtTarget", tyro.cli(ExampleConfig))
