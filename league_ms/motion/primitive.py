@@ -34,16 +34,25 @@ from league_ms.motion.scene_model import pose_to_matrix, snapshot_scene
 
 
 def entity_pose(env: Any, name: str, env_idx: int) -> np.ndarray:
-    """[4, 4] env-frame pose of an actor (`name`) or articulation link (`articulation/link`)."""
-    scene = env.unwrapped.scene
+    """[4, 4] env-frame pose of a named thing in env `env_idx`.
+
+    `name` is an actor, an articulation link (`articulation/link`), or a symbolic object of a
+    LEAGUE task (`LeagueTaskEnv.object_index`, e.g. a target region or a parking spot that has
+    no body); actors and links win when names clash.
+    """
+    base = env.unwrapped
+    scene = base.scene
     if name in scene.actors:
         struct = scene.actors[name]
+    elif "/" not in name and name in getattr(base, "object_index", {}):
+        raw = base._object_poses_world()[env_idx, base.object_index[name]]
+        return pose_to_matrix(raw.detach().cpu().numpy())
     else:
         art_name, _, link_name = name.partition("/")
         art = scene.articulations.get(art_name)
         links = {link.name: link for link in art.links} if art is not None else {}
         if link_name not in links:
-            raise MotionError(f"no actor or articulation link named {name!r} in the scene")
+            raise MotionError(f"no actor, articulation link or task object named {name!r}")
         struct = links[link_name]
     idx = np.flatnonzero(struct._scene_idxs.cpu().numpy() == env_idx)
     if len(idx) == 0:
@@ -207,7 +216,9 @@ def execute_approaches(
                     r.settle += 1
             arm = torch.as_tensor(targets, dtype=torch.float32, device=base.device)
             parts = [arm if k not in extra else extra[k].to(base.device) for k in new_ctrls]
-            base.step(torch.cat(parts, dim=1))
+            # A dict action names its control mode: ManiSkill then applies it as is, and task
+            # envs that translate their own (5-DoF) actions leave it alone.
+            base.step({"control_mode": cfg.joint_control_mode, "action": torch.cat(parts, dim=1)})
             if on_step is not None:
                 on_step()
             current = _arm_qpos(agent)

@@ -99,6 +99,8 @@ class FakeBatchedEnv:
         return torch.tensor(out)
 
     def step(self, action):
+        assert action["control_mode"] == self.agent.control_mode == "pd_joint_pos"
+        action = action["action"]
         assert action.shape == (self.num_envs, 8)
         self.actions.append(action.clone())
         target = action[:, :7].double()
