@@ -44,9 +44,21 @@ UNSUPPORTED_PLANNERS = ("PRM", "PRMstar")
 ou.setLogLevel(ou.LOG_ERROR)
 
 
-def seed_ompl(seed: int) -> None:
-    """Seed OMPL's global RNG; only effective before the first planner of the process exists."""
-    ou.RNG.setSeed(int(seed))
+_ompl_seed: int | None = None
+
+
+def seed_ompl(seed: int) -> int:
+    """Seed OMPL's global RNG once per process; returns the seed in effect.
+
+    OMPL 2.0.1 accepts a seed only before its first RNG exists (later calls print an error and do
+    nothing), so only the first call of a process seeds; later ones return the earlier seed.
+    Plans are therefore reproducible per process run, not per call; IK seeds are per call.
+    """
+    global _ompl_seed
+    if _ompl_seed is None:
+        ou.RNG.setSeed(int(seed))
+        _ompl_seed = int(seed)
+    return _ompl_seed
 
 
 @dataclass(frozen=True)
@@ -66,7 +78,7 @@ class PlannerConfig:
     range: float = 0.0
     """Planner step size in rad; 0 keeps OMPL's default (0.2 x extent for RRTConnect)."""
     replans: int = 2
-    """Extra searches allowed when a path fails the dense re-check."""
+    """Extra searches (each with a 4x finer edge-check resolution) after a dense-check failure."""
 
     def __post_init__(self) -> None:
         if self.planner in UNSUPPORTED_PLANNERS:
@@ -89,16 +101,14 @@ def _make_planner(si: ob.SpaceInformation, cfg: PlannerConfig) -> ob.Planner:
     return planner
 
 
-def plan_joint_path(
+def _setup(
     checker: CollisionChecker,
     start: np.ndarray,
     goals: list[np.ndarray],
-    config: PlannerConfig | None = None,
-    timings: MotionTimings | None = None,
-) -> MotionResult:
-    """Plan from `start` to any of `goals` (collision-free IK solutions) in the padded view."""
-    cfg = config or PlannerConfig()
-    timings = timings or MotionTimings()
+    cfg: PlannerConfig,
+    resolution: float,
+) -> og.SimpleSetup:
+    """A fresh OMPL problem (the edge-check resolution is fixed once the space is set up)."""
     robot = checker.robot
     dof = len(robot.lower)
     space = ob.RealVectorStateSpace(dof)
@@ -110,7 +120,7 @@ def plan_joint_path(
     ss = og.SimpleSetup(space)
     ss.setStateValidityChecker(lambda s: checker.is_valid(np.array(s[0:dof])))
     si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(cfg.resolution)
+    si.setStateValidityCheckingResolution(resolution)
     start_state = space.allocState()
     start_state[0:dof] = [float(v) for v in np.clip(start, robot.lower, robot.upper)]
     ss.setStartState(start_state)
@@ -121,6 +131,25 @@ def plan_joint_path(
         goal_states.addState(st)
     ss.setGoal(goal_states)
     ss.setPlanner(_make_planner(si, cfg))
+    return ss
+
+
+def plan_joint_path(
+    checker: CollisionChecker,
+    start: np.ndarray,
+    goals: list[np.ndarray],
+    config: PlannerConfig | None = None,
+    timings: MotionTimings | None = None,
+) -> MotionResult:
+    """Plan from `start` to any of `goals` (collision-free IK solutions) in the padded view.
+
+    A path that fails the dense re-check (it clipped an obstacle between two edge checks, which
+    can happen where the padding is relaxed, next to the goal) is re-planned with a 4x finer
+    edge-check resolution, up to `replans` times within the time limit.
+    """
+    cfg = config or PlannerConfig()
+    timings = timings or MotionTimings()
+    dof = len(checker.robot.lower)
     checker.set_goals(goals)
 
     deadline = time.perf_counter() + cfg.time_limit
@@ -129,8 +158,8 @@ def plan_joint_path(
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             break
-        if attempt:
-            ss.clear()
+        ss = _setup(checker, start, goals, cfg, cfg.resolution / 4**attempt)
+        si = ss.getSpaceInformation()
         t0 = time.perf_counter()
         ptc = ob.plannerOrTerminationCondition(
             ob.timedPlannerTerminationCondition(remaining),

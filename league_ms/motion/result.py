@@ -83,7 +83,8 @@ class MotionResult:
     goal_qpos: np.ndarray | None = None
     """[7] the IK solution the path ends in."""
     target_pose: np.ndarray | None = None
-    """[4, 4] the TCP pose the plan aims for, in the env (world) frame."""
+    """[4, 4] env-frame TCP pose the plan ends in: the requested pose, or on success the
+    requested pose turned about its approach axis by the gripper symmetry (yaw + pi)."""
     timings: MotionTimings = field(default_factory=MotionTimings)
     """Per-stage timings."""
 

@@ -19,6 +19,7 @@ from league_ms.motion import (
     load_panda_model,
     plan_approach,
     plan_approaches,
+    plan_joint_path,
     pose_error,
     solve_ik,
 )
@@ -149,3 +150,19 @@ def test_configs_reject_bad_values():
     with pytest.raises(MotionError, match="yaw_symmetry"):
         ApproachConfig(yaw_symmetry=0)
     assert IKConfig().max_solutions >= 1
+
+
+def test_dense_check_failures_are_replanned_at_finer_resolution():
+    """Edge checks ~6 rad apart let the first path cut through a 2 mm wall; the re-plans don't."""
+    wall = box("wall", [0.6, 0.0, 0.3], [0.3, 0.001, 0.3])
+    a, b = REST_Q.copy(), REST_Q.copy()
+    a[0], b[0] = -0.5, 0.5
+    snap = snapshot([TABLE, wall], a)
+    coarse = PlannerConfig(resolution=0.5, replans=0, time_limit=5.0)
+    once = plan_joint_path(CollisionChecker(ROBOT, snap), a, [b], coarse)
+    assert once.status is MotionStatus.NO_PATH and "dense re-check" in once.message
+    repaired = dataclasses.replace(coarse, replans=4)
+    checker = CollisionChecker(ROBOT, snap)
+    res = plan_joint_path(checker, a, [b], repaired)
+    assert res.status is MotionStatus.SUCCESS, res.message
+    assert checker.first_invalid_state(res.path) is None
