@@ -1,0 +1,376 @@
+"""Synchronise a perception estimate (and the robot's joints) into a simulator env.
+
+Before each skill the real loop makes the simulator look like the world (paper Sec. IV-E):
+
+1. refuse, with `MissingTaskObjectError`, when any configured object or drawer has no estimate
+   (an occluded tag is the paper's failure mode; a guessed pose would send the arm into it);
+2. write the estimated poses (robot base frame, mapped through the env's T_world_base), drawer
+   joint positions and the robot's arm and finger joints into the env's state dict, with zero
+   velocities and rigid objects lifted by `drop_height` so a slightly low estimate does not
+   start inside the table or the cube below;
+3. restore that state (`LeagueTaskEnv.set_state_dict`), resync the arm controller's target to
+   the new configuration and settle a few control steps holding the arm and the gripper
+   command, so objects come to rest and the grasp detector sees fresh contacts;
+4. re-parse the symbolic state and report, per object, how far settling moved it from its
+   estimate. A large residual means the estimate was physically impossible (floating,
+   interpenetrating); with `strict` the sync raises `SyncResidualError` instead of planning on it.
+
+Non-perceived task objects stay as they are, except where a fix-up keeps them consistent with
+the synced scene (StackAtTarget's parking spot must not land under a perceived cube).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from league_ms.perception.errors import MissingObjectError
+from league_ms.perception.filtering import SceneEstimate
+from league_ms.perception.geometry import (
+    F64,
+    make_transform,
+    pose_distance,
+    pose_from_pq,
+    pq_from_pose,
+)
+from league_ms.real.bindings import BindingKind, SyncBindings
+from league_ms.real.errors import MissingTaskObjectError, SyncError, SyncResidualError
+from league_ms.real.robot import RobotState
+from league_ms.real.trajectory import PANDA_JOINTS
+from league_ms.symbolic.structs import GroundAtom
+
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+
+
+@dataclass(frozen=True)
+class SyncConfig:
+    """How estimates are written into the simulator and when the result is refused."""
+
+    settle_steps: int = 8
+    """Control steps (20 Hz) holding arm and gripper after the state is written."""
+    drop_height: float = 0.002
+    """Rigid objects are placed this much (m) above their estimate and settle down."""
+    max_translation_residual: float = 0.01
+    """Largest accepted distance (m) between an object's estimate and its settled pose."""
+    max_rotation_residual_deg: float = 10.0
+    """Largest accepted rotation (deg) between an object's estimate and its settled pose."""
+    max_joint_residual: float = 0.01
+    """Largest accepted drawer joint change (m) while settling."""
+    strict: bool = True
+    """Raise `SyncResidualError` when a residual exceeds its limit (else only report it)."""
+
+    def __post_init__(self) -> None:
+        if self.settle_steps < 1:
+            raise ValueError(
+                f"SyncConfig.settle_steps must be >= 1 (contacts are stale until a step), got "
+                f"{self.settle_steps}"
+            )
+        if self.drop_height < 0:
+            raise ValueError(f"SyncConfig.drop_height must be >= 0, got {self.drop_height}")
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectResidual:
+    """An object's estimate against where the simulator settled it (world frame)."""
+
+    name: str
+    estimate: F64
+    """4x4 world pose written (before the drop lift)."""
+    settled: F64
+    """4x4 world pose after settling."""
+    translation: float
+    """Metres between the two."""
+    rotation_deg: float
+    position_only: bool = False
+    """The entity has no orientation in the sim (a task-state position): rotation is how far
+    the estimate is from axis-aligned, for information."""
+
+
+@dataclass(frozen=True)
+class JointResidual:
+    name: str
+    estimate: float
+    settled: float
+
+    @property
+    def residual(self) -> float:
+        return abs(self.settled - self.estimate)
+
+
+@dataclass(frozen=True, eq=False)
+class SyncReport:
+    """What a sync wrote, how the simulator settled it, and the re-parsed symbolic state."""
+
+    objects: Mapping[str, ObjectResidual]
+    drawers: Mapping[str, JointResidual]
+    atoms: frozenset[GroundAtom]
+    """Parsed symbolic state of the synced env after settling."""
+    atom_row: torch.Tensor
+    """bool [n_atoms] the same, as the env's atom row (columns: env.atom_index)."""
+    robot_q: F64 | None
+    """[7] arm joints written (None when the robot was left as it was)."""
+    exceeded: tuple[str, ...]
+    """Messages of residuals beyond the configured limits."""
+    notes: tuple[str, ...] = ()
+    """Fix-ups applied to non-perceived task state, unknown tags seen, ..."""
+    settle_steps: int = 0
+
+    @property
+    def max_translation(self) -> float:
+        rigid = [r.translation for r in self.objects.values()]
+        return max(rigid, default=0.0)
+
+    def summary(self) -> list[str]:
+        lines = [
+            f"{r.name}: settled {1000 * r.translation:.1f} mm / {r.rotation_deg:.1f} deg from "
+            f"its estimate" + (" (position only)" if r.position_only else "")
+            for r in self.objects.values()
+        ]
+        lines += [
+            f"{d.name}: joint {d.estimate:.4f} m -> {d.settled:.4f} m"
+            for d in self.drawers.values()
+        ]
+        return lines + [f"note: {n}" for n in self.notes]
+
+
+Fixup = Callable[[Any, dict, int, Mapping[str, F64]], list[str]]
+"""(env, state dict being written, env_idx, perceived world poses) -> notes; edits the state."""
+
+
+def matrix_of(raw_pose: Any) -> F64:
+    """4x4 of a [7] (p, wxyz) pose tensor/array."""
+    v = raw_pose.detach().cpu().numpy() if hasattr(raw_pose, "detach") else np.asarray(raw_pose)
+    v = np.asarray(v, dtype=np.float64).reshape(7)
+    return pose_from_pq(v[:3], v[3:])
+
+
+def world_from_base(env: Any, env_idx: int = 0) -> F64:
+    """T_world_base: the robot root pose of env `env_idx` (perception works in the base frame)."""
+    return matrix_of(env.unwrapped.agent.robot.pose.raw_pose[env_idx])
+
+
+def _raw(T: F64) -> torch.Tensor:
+    p, q = pq_from_pose(T)
+    return torch.as_tensor(np.concatenate([p, q]), dtype=torch.float32)
+
+
+def _entity_pose(env: Any, kind: BindingKind, entity: str, env_idx: int) -> F64:
+    base = env.unwrapped
+    if kind is BindingKind.ACTOR:
+        return matrix_of(base.scene.actors[entity].pose.raw_pose[env_idx])
+    if kind is BindingKind.ARTICULATION_ROOT:
+        return matrix_of(base.scene.articulations[entity].pose.raw_pose[env_idx])
+    p = base.get_state_dict()["task"][entity][env_idx].detach().cpu().numpy()
+    return make_transform(np.eye(3), p)
+
+
+def _joint_qpos(env: Any, entity: str, index: int, env_idx: int) -> float:
+    return float(env.unwrapped.scene.articulations[entity].get_qpos()[env_idx, index])
+
+
+def resync_controller_targets(env: Any) -> None:
+    """Make target-tracking arm controllers start from the configuration just written.
+
+    `pd_ee_target_delta_pose` integrates actions onto its previous *target*; after a state is
+    written, that target still describes the old arm pose and the first action would pull the
+    arm back there. ManiSkill keeps it in `_target_pose` / `_target_qpos`, so (as the motion
+    primitive does after a joint-space approach) we overwrite it with the measured pose.
+    """
+    controller = env.unwrapped.agent.controller
+    for ctrl in dict(getattr(controller, "controllers", {"arm": controller})).values():
+        if not getattr(ctrl.config, "use_target", False):
+            continue
+        if hasattr(ctrl, "ee_pose_at_base"):
+            ctrl._target_pose = ctrl.ee_pose_at_base
+        elif getattr(ctrl, "_target_qpos", None) is not None:
+            ctrl._target_qpos = ctrl.qpos.clone()
+
+
+def _write_robot(env: Any, state: dict, robot: RobotState, env_idx: int) -> None:
+    art = env.unwrapped.agent.robot
+    names = [j.name for j in art.get_active_joints()]
+    dof = len(names)
+    row = state["articulations"][art.name][env_idx]
+    for j, name in enumerate(PANDA_JOINTS):
+        row[13 + names.index(name)] = float(robot.q[j])
+    finger = float(np.clip(robot.gripper_width / 2.0, 0.0, 0.04))
+    for name in FINGER_JOINTS:
+        row[13 + names.index(name)] = finger
+    row[7:13] = 0.0
+    row[13 + dof :] = 0.0
+
+
+def _gripper_action(env: Any, width: float) -> float:
+    """Normalised 5-DoF gripper channel for a finger-distance command."""
+    ctrl = env.unwrapped.agent.controller.controllers["gripper"]
+    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
+    return float(np.clip(2.0 * (width / 2.0 - low) / (high - low) - 1.0, -1.0, 1.0))
+
+
+def _settle(env: Any, steps: int, gripper: float | None, env_idx: int) -> None:
+    from league_ms.envs import control
+    from league_ms.envs.skill_env import gripper_hold_action
+
+    base = env.unwrapped
+    if base.control_mode != control.FIVE_DOF_CONTROL_MODE:
+        raise SyncError(
+            f"sync settles the env with 5-DoF hold actions; env is in {base.control_mode!r} "
+            f"(make it with control_mode={control.FIVE_DOF_CONTROL_MODE!r})"
+        )
+    for _ in range(steps):
+        action = torch.zeros((base.num_envs, control.ACTION_DIM), device=base.device)
+        action[:, 4] = gripper_hold_action(base)
+        if gripper is not None:
+            action[env_idx, 4] = gripper
+        base.step(action)
+
+
+def sync(
+    env: Any,
+    estimate: SceneEstimate,
+    bindings: SyncBindings,
+    robot: RobotState | None = None,
+    config: SyncConfig | None = None,
+    fixups: Sequence[Fixup] | None = None,
+    env_idx: int = 0,
+) -> SyncReport:
+    """Write `estimate` (and `robot`'s joints) into env `env_idx`, settle, re-parse; see module."""
+    cfg = config or SyncConfig()
+    base = env.unwrapped
+    try:
+        estimate.require(bindings.names)
+    except MissingObjectError as e:
+        raise MissingTaskObjectError(e.reasons) from e
+    T_wb = world_from_base(base, env_idx)
+    state = copy.deepcopy(base.get_state_dict())
+    written: dict[str, F64] = {}
+    for b in bindings.objects:
+        T = T_wb @ estimate.objects[b.name].T_base_obj
+        written[b.name] = T
+        if b.kind is BindingKind.TASK_POSITION:
+            state["task"][b.entity][env_idx] = torch.as_tensor(T[:3, 3], dtype=torch.float32)
+            continue
+        table = state["actors"] if b.kind is BindingKind.ACTOR else state["articulations"]
+        lifted = T.copy()
+        if b.kind is BindingKind.ACTOR:
+            lifted[2, 3] += cfg.drop_height
+        table[b.entity][env_idx, :7] = _raw(lifted)
+        table[b.entity][env_idx, 7:13] = 0.0
+    for d in bindings.drawers:
+        row = state["articulations"][d.entity][env_idx]
+        dof = (row.shape[0] - 13) // 2
+        row[13 + d.joint_index] = float(estimate.drawers[d.name].q)
+        row[13 + dof + d.joint_index] = 0.0
+    if robot is not None:
+        _write_robot(base, state, robot, env_idx)
+    notes = [f"unconfigured tag ids seen: {sorted(estimate.unknown_tag_ids)}"] * bool(
+        estimate.unknown_tag_ids
+    )
+    for fix in default_fixups(base) if fixups is None else fixups:
+        notes += fix(base, state, env_idx, written)
+    base.set_state_dict(state)
+    resync_controller_targets(base)
+    gripper = None if robot is None else _gripper_action(base, robot.gripper_command)
+    _settle(base, cfg.settle_steps, gripper, env_idx)
+
+    objects: dict[str, ObjectResidual] = {}
+    exceeded: list[str] = []
+    for b in bindings.objects:
+        settled = _entity_pose(base, b.kind, b.entity, env_idx)
+        dt, dr = pose_distance(written[b.name], settled)
+        pos_only = b.kind is BindingKind.TASK_POSITION
+        objects[b.name] = ObjectResidual(b.name, written[b.name], settled, dt, dr, pos_only)
+        if dt > cfg.max_translation_residual or (
+            not pos_only and dr > cfg.max_rotation_residual_deg
+        ):
+            exceeded.append(
+                f"{b.name} moved {1000 * dt:.1f} mm / {dr:.1f} deg while settling (limits "
+                f"{1000 * cfg.max_translation_residual:.0f} mm / "
+                f"{cfg.max_rotation_residual_deg:.0f} deg): its estimate is not a resting pose"
+            )
+    drawers: dict[str, JointResidual] = {}
+    for d in bindings.drawers:
+        r = JointResidual(
+            d.name,
+            float(estimate.drawers[d.name].q),
+            _joint_qpos(base, d.entity, d.joint_index, env_idx),
+        )
+        drawers[d.name] = r
+        if r.residual > cfg.max_joint_residual:
+            exceeded.append(
+                f"drawer {d.name} moved {1000 * r.residual:.1f} mm while settling (limit "
+                f"{1000 * cfg.max_joint_residual:.0f} mm)"
+            )
+    row = base.current_atoms()[env_idx].detach().cpu().clone()
+    report = SyncReport(
+        objects,
+        drawers,
+        base.atom_index.row_to_atoms(row),
+        row,
+        None if robot is None else robot.q.copy(),
+        tuple(exceeded),
+        tuple(notes),
+        cfg.settle_steps,
+    )
+    if exceeded and cfg.strict:
+        raise SyncResidualError("sync refused: " + "; ".join(exceeded), report)
+    return report
+
+
+# ------------------------------------------------------------------------------ fix-ups
+def relocate_parking_spot(
+    env: Any, state: dict, env_idx: int, placed: Mapping[str, F64], grid: float = 0.01
+) -> list[str]:
+    """StackAtTarget family: keep the table's parking spot `min_separation` from what was synced.
+
+    The spot is not perceived (it is free table space the planner may park a cube on); the
+    planning env drew it at its own reset, so it may lie under a perceived cube. If so it moves
+    to the point of the task's sampling region farthest from every synced object.
+    """
+    cfg = env.config
+    spot = state["task"]["spot_pos"][env_idx].detach().cpu().numpy().astype(np.float64)
+    xy = np.array([T[:2, 3] for T in placed.values()])
+    if len(xy) == 0:
+        return []
+    sep = float(cfg.min_separation)
+    if np.linalg.norm(xy - spot[:2], axis=1).min() >= sep:
+        return []
+    lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1e-9, grid), np.arange(lo[1], hi[1] + 1e-9, grid))
+    cand = np.stack([gx.ravel(), gy.ravel()], 1)
+    clearance = np.linalg.norm(cand[:, None] - xy[None], axis=2).min(1)
+    best = cand[int(np.argmax(clearance - 1e-3 * np.linalg.norm(cand - spot[:2], axis=1)))]
+    state["task"]["spot_pos"][env_idx, :2] = torch.as_tensor(best, dtype=torch.float32)
+    c = float(clearance.max())
+    warn = "" if c >= sep else f" (less than min_separation {sep} m: the table is crowded)"
+    return [
+        f"parking spot moved from ({spot[0]:.3f}, {spot[1]:.3f}) to ({best[0]:.3f}, "
+        f"{best[1]:.3f}), {c:.3f} m from the nearest synced object{warn}"
+    ]
+
+
+def default_fixups(env: Any) -> list[Fixup]:
+    """The fix-ups a task env needs (by what its task state holds)."""
+    task = env.unwrapped.get_state_dict().get("task", {})
+    out: list[Fixup] = []
+    if "spot_pos" in task and hasattr(env.unwrapped.config, "min_separation"):
+        out.append(relocate_parking_spot)
+    return out
+
+
+__all__ = [
+    "JointResidual",
+    "ObjectResidual",
+    "SyncConfig",
+    "SyncReport",
+    "default_fixups",
+    "relocate_parking_spot",
+    "resync_controller_targets",
+    "sync",
+    "world_from_base",
+]
