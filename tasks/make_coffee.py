@@ -6,8 +6,8 @@ lid hinged at its back top edge, which starts open, resting past vertical). Oper
 Push (the drawer-task contract, identical to StowHammer's: docs/skill_contract.md), InsertHolder
 and CloseLid. Goal: InHolder(pod, machine), LidClosed(machine), Closed(cabinet).
 
-The cabinet stands where StowHammer's cabinet1 stands (opening toward -y), so a Pull or Push
-skill trained there meets the same handle poses here; the machine stands on the other side.
+The cabinet stands where StowHammer's cabinet0 stands (opening toward the robot), so a Pull or
+Push skill trained there meets the same handle poses here; the machine stands to its left.
 
 MakeCoffee-only predicates:
 - InHolder(o, m): the pod sits in the cavity: its centre within the cavity's clearance (+3 mm)
@@ -65,18 +65,17 @@ class MakeCoffeeConfig(ArticulatedTaskConfig):
     """Half extents of the pod box (it fits the closed drawer and the holder)."""
     machine: CoffeeMachineGeometry = field(default_factory=CoffeeMachineGeometry)
     """Coffee machine geometry."""
-    cabinet_xy: tuple[float, float] = (0.07, 0.242)
-    """Cabinet centre (world frame, m): StowHammer's cabinet1 position."""
-    cabinet_yaw: float = math.pi / 2
-    """Cabinet heading: its drawer opens toward -y."""
-    machine_xy: tuple[float, float] = (-0.08, -0.17)
-    """Machine body centre (world frame, m). It stands nearer the robot than the cabinet, clear
-    of the palm while the fingers pull the handle."""
-    machine_yaw: float = -math.pi / 2
-    """Machine heading: its front (holder side) faces the cabinet (+y) and its hinged lid opens
+    cabinet_xy: tuple[float, float] = (0.23, -0.1)
+    """Cabinet centre (world frame, m): StowHammer's cabinet0 position."""
+    cabinet_yaw: float = 0.0
+    """Cabinet heading: its drawer opens toward the robot (-x)."""
+    machine_xy: tuple[float, float] = (-0.02, 0.17)
+    """Machine body centre (world frame, m), left of the open drawer's path."""
+    machine_yaw: float = math.pi / 2
+    """Machine heading: its front (holder side) faces the cabinet (-y) and its hinged lid opens
     away from it, so the arm's way between drawer and holder never passes the open lid."""
     jitter: float = 0.02
-    """Cabinet x and machine xy shift by U(-jitter, jitter) at every reset (m)."""
+    """Cabinet and machine xy shift by U(-jitter, jitter) at every reset (m)."""
     pod_front_range: tuple[float, float] = (0.0, 0.03)
     """Pod position along the pull direction from the tray centre (m): the front part, which
     an open drawer exposes."""
@@ -155,7 +154,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
 
         cab = self.cabinets[0]
         cab_p = torch.tensor([*cfg.cabinet_xy, 0.0], device=dev).repeat(b, 1)
-        cab_p[:, 0] += uniform(-cfg.jitter, cfg.jitter)
+        cab_p[:, :2] += uniform(-cfg.jitter, cfg.jitter, size=2)
         cab_q = yaw_quat(torch.full((b,), cfg.cabinet_yaw, device=dev))
         cab.articulation.set_pose(Pose.create_from_pq(p=cab_p, q=cab_q))
         cab.set_extension(torch.zeros(b, device=dev))

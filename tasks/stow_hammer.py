@@ -5,19 +5,22 @@ with a head box at its +x end, grasped by the handle) and `cabinet0`, `cabinet1`
 each). Operators Pick, Place, Pull, Push; the predicates, features and rewards are the drawer-task
 contract of league_ms.envs.articulated.ArticulatedTaskEnv (docs/skill_contract.md).
 
-The tight workspace: the two cabinets face each other across an `aisle` (cabinet0 at -y opening
-toward +y, cabinet1 at +y opening toward -y) that is narrower than two open drawers with their
-handles. With one drawer Open (extension >= open_extension) the other's handle runs into it
-before it reaches Open, so the other drawer cannot be opened physically; symbolically Pull needs
-AllClosed. The plan therefore stows one hammer and closes its drawer before opening the other.
+The tight workspace: the cabinets stand at right angles, cabinet0 opening toward the robot (-x)
+and cabinet1, in front of it and to the left, opening toward -y, so that each drawer slides out
+across the other's path. An Open drawer (extension >= open_extension) stops the other one after
+about 8 cm, short of Open, and it does so by pushing sideways on the open drawer, which its joint
+holds (drawers facing each other head-on would just push each other shut). Symbolically Pull
+needs AllClosed. The plan therefore stows one hammer and closes its drawer before opening the
+other.
 
 Goals (paper Table I): `train` hammer0 -> cabinet0, hammer1 -> cabinet1, both closed;
 `test_swapped` the mapping swapped; `test_hammer1_cabinet0_open` hammer1 -> cabinet0 with
 cabinet1 left open.
 
-Resets: both cabinets shift together along x by up to `cabinet_x_jitter` (the aisle stays as
-built); hammers lie on the table in front of them at random positions and headings within
-`hammer_yaw_range` of +x (the head away from the robot), at least `hammer_separation` apart.
+Resets: both cabinets shift together by up to `cabinet_jitter` in x and y (their relative
+placement stays as built); the hammers lie on the table to the robot's right, clear of both
+drawers' paths, at random positions and headings within `hammer_yaw_range` of +x (the head away
+from the robot), at least `hammer_separation` apart.
 """
 
 from __future__ import annotations
@@ -94,23 +97,23 @@ def build_hammer(
 class StowHammerConfig(ArticulatedTaskConfig):
     """Layout and reset distribution of StowHammer (the contract thresholds are inherited)."""
 
-    aisle: float = 0.334
-    """Distance between the two closed drawer fronts (m). With the default cabinet (handles
-    6.2 cm deep), one drawer at open_extension leaves the other 9 cm of travel, less than
-    open_extension; one fully open still leaves 7 cm between the handles for the fingers."""
-    cabinet_x: float = 0.07
-    """x of both cabinets' centres (world frame, m)."""
-    cabinet_x_jitter: float = 0.02
-    """Both cabinets shift together by U(-jitter, jitter) along x at every reset (m)."""
+    cabinet0_xy: tuple[float, float] = (0.23, -0.1)
+    """Centre of cabinet0 (world frame, m); it opens toward the robot (-x)."""
+    cabinet1_xy: tuple[float, float] = (-0.05, 0.18)
+    """Centre of cabinet1; it opens toward -y. With the default cabinet, 28 cm from cabinet0
+    along both axes: each drawer, open, stops the other after 8.3 cm, and closed, clears it."""
+    cabinet_jitter: float = 0.02
+    """Both cabinets shift together by U(-jitter, jitter) in x and in y at every reset (m)."""
     hammer: HammerGeometry = field(default_factory=HammerGeometry)
     """Hammer geometry (both hammers)."""
-    hammer_xy_low: tuple[float, float] = (-0.23, -0.18)
+    hammer_xy_low: tuple[float, float] = (-0.28, -0.36)
     """Lower corner of the hammers' xy sampling box (world frame, m)."""
-    hammer_xy_high: tuple[float, float] = (-0.16, 0.18)
-    """Upper corner of that box."""
+    hammer_xy_high: tuple[float, float] = (-0.24, -0.1)
+    """Upper corner of that box: clear of both drawers' paths, fully open. Narrow in x, so
+    hammer_separation keeps the (side by side) hammers apart along y."""
     hammer_yaw_range: float = 0.25
     """Hammer headings are uniform in [-range, range] around +x (rad)."""
-    hammer_separation: float = 0.12
+    hammer_separation: float = 0.1
     """Minimum distance between the hammers' grasp points (m)."""
     colors: dict[str, list[float]] = field(
         default_factory=lambda: {
@@ -125,12 +128,11 @@ class StowHammerConfig(ArticulatedTaskConfig):
     """Render colours (RGBA); a drawer's colour matches its hammer's in the training goal."""
 
 
-def cabinet_poses(cfg: StowHammerConfig, x: float) -> dict[str, sapien.Pose]:
-    """Root poses of cabinet0 (at -y, opening toward +y) and cabinet1 (at +y, toward -y)."""
-    y = cfg.aisle / 2 + cfg.cabinet.half_depth
+def cabinet_poses(cfg: StowHammerConfig) -> dict[str, sapien.Pose]:
+    """Root poses of cabinet0 (opening toward -x) and cabinet1 (opening toward -y), unshifted."""
     return {
-        "cabinet0": sapien.Pose(p=[x, -y, 0.0], q=_yaw_q(-math.pi / 2)),
-        "cabinet1": sapien.Pose(p=[x, y, 0.0], q=_yaw_q(math.pi / 2)),
+        "cabinet0": sapien.Pose(p=[*cfg.cabinet0_xy, 0.0], q=_yaw_q(0.0)),
+        "cabinet1": sapien.Pose(p=[*cfg.cabinet1_xy, 0.0], q=_yaw_q(math.pi / 2)),
     }
 
 
@@ -164,7 +166,7 @@ class StowHammerEnv(ArticulatedTaskEnv):
     def _load_task_scene(self, options: dict) -> None:
         cfg = self.config
         cabinets: dict[str, DrawerCabinet] = {}
-        for name, pose in cabinet_poses(cfg, cfg.cabinet_x).items():
+        for name, pose in cabinet_poses(cfg).items():
             cabinets[name] = build_drawer_cabinet(
                 self.scene, name, cfg.cabinet, cfg.colors["carcass"], cfg.colors[name], pose
             )
@@ -176,13 +178,11 @@ class StowHammerEnv(ArticulatedTaskEnv):
         b, dev = len(env_idx), self.device
         rng = self._batched_episode_rng[env_idx]
         shift = torch.as_tensor(
-            rng.uniform(-cfg.cabinet_x_jitter, cfg.cabinet_x_jitter), dtype=torch.float32
+            rng.uniform(-cfg.cabinet_jitter, cfg.cabinet_jitter, size=2), dtype=torch.float32
         ).to(dev)
-        for cab, pose in zip(
-            self.cabinets, cabinet_poses(cfg, cfg.cabinet_x).values(), strict=True
-        ):
+        for cab, pose in zip(self.cabinets, cabinet_poses(cfg).values(), strict=True):
             p = torch.tensor(pose.p, dtype=torch.float32, device=dev).repeat(b, 1)
-            p[:, 0] += shift
+            p[:, :2] += shift
             q = torch.tensor(pose.q, dtype=torch.float32, device=dev).repeat(b, 1)
             cab.articulation.set_pose(Pose.create_from_pq(p=p, q=q))
             cab.set_extension(torch.zeros(b, device=dev))

@@ -41,7 +41,7 @@ from league_ms.envs.base import (
 from league_ms.envs.building import Color, add_box
 from league_ms.envs.geometry import quat_apply
 from league_ms.envs.grasp import GraspDetector, PairwiseContactForces
-from league_ms.envs.scripted import ScriptedSkillConfig, TopDownPick, WaypointSkill
+from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
 
 _ROT_Z_180 = [0.0, 0.0, 0.0, 1.0]
 _ROT_Z_90 = [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]
@@ -835,7 +835,7 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         from league_ms.envs import scripted_articulated as sa
 
         skills: dict[str, WaypointSkill] = {
-            "Pick": TopDownPick(
+            "Pick": sa.WristNeutralPick(
                 self, self.PICK_YAW_PERIOD, lift_height=self.config.pick_lift, config=config
             ),
             "Place": sa.PlaceInDrawer(self, config),

@@ -1,5 +1,6 @@
 """Privileged scripted skills for the articulated operators: Place (into a drawer), Pull, Push,
-InsertHolder and CloseLid (Pick is league_ms.envs.scripted.TopDownPick).
+InsertHolder and CloseLid, and Pick (league_ms.envs.scripted.TopDownPick with a wrist-neutral
+grasp yaw).
 
 Same machinery as league_ms.envs.scripted: batched phase machines on the 5-DoF action whose goals
 are recomputed every step from the current object features, so they close the loop on moving
@@ -23,7 +24,7 @@ from league_ms.envs import control
 from league_ms.envs.articulated import from_local
 from league_ms.envs.base import StepState
 from league_ms.envs.geometry import local_x_axis, nearest_symmetric_yaw, wrap_angle, yaw_of
-from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.scripted import Phase, ScriptedSkillConfig, TopDownPick, WaypointSkill
 
 if TYPE_CHECKING:
     from league_ms.envs.articulated import ArticulatedTaskEnv
@@ -37,12 +38,41 @@ def _reduce(turn: torch.Tensor, period: float) -> torch.Tensor:
     return turn - torch.round(turn / period) * period
 
 
+WRIST_CENTRE_OFFSET = math.pi / 4
+"""TCP yaw minus the heading of the TCP from the robot base when the Panda's last joint is at
+the middle of its range (at the rest pose: yaw 0, heading 0, joint 7 at pi/4); the yaw moves
+opposite to joint 7, whose range is +-2.9 rad."""
+
+
 def _comfortable(yaw: torch.Tensor, period: float, point: torch.Tensor) -> torch.Tensor:
-    """Of the yaws equal to `yaw` modulo `period`, the one nearest the heading of `point` [N, 3]
-    from the robot base: there the wrist is near the middle of its range. Choosing relative to
-    the current yaw instead lets successive skills wind the last joint onto its limit."""
-    heading = torch.atan2(point[:, 1], point[:, 0])
-    return nearest_symmetric_yaw(heading, yaw, period)
+    """Of the yaws equal to `yaw` modulo `period`, the one nearest the wrist-centred yaw at
+    `point` [N, 3] (its heading from the robot base + WRIST_CENTRE_OFFSET).
+
+    Every skill's yaw then lies within period / 2 of the wrist's centre, so the turns between
+    skills (which take the short way) never cross its limits. Choosing relative to the current
+    yaw instead lets successive skills wind the last joint onto a limit.
+    """
+    centre = torch.atan2(point[:, 1], point[:, 0]) + WRIST_CENTRE_OFFSET
+    return nearest_symmetric_yaw(centre, yaw, period)
+
+
+class WristNeutralPick(TopDownPick):
+    """TopDownPick whose grasp yaw is the symmetric one nearest the object's heading from the
+    robot (`_comfortable`) rather than nearest the current yaw.
+
+    After a Pull the hand is turned across the drawer, and an object in or beside the drawer is
+    grasped a quarter turn from there: both symmetric grasps are then equally near, and taking
+    the wrong one runs the Panda's last joint onto its limit. Only the grasp yaw of TopDownPick's
+    approach and descent phases (1 and 2) changes.
+    """
+
+    def phases(self, s: StepState, args: torch.Tensor) -> list[Phase]:
+        phases = super().phases(s, args)
+        obj = s.take(s.pose, args[:, :1])[:, 0]
+        yaw = _comfortable(yaw_of(obj[:, 3:]), self.yaw_period, obj[:, :3])
+        for phase in phases[1:3]:
+            phase.yaw = yaw
+        return phases
 
 
 class _HandleSkill(WaypointSkill):
@@ -115,7 +145,7 @@ class PlaceInDrawer(WaypointSkill):
         turn = _reduce(
             wrap_angle(yaw_of(handle[:, 3:]) + math.pi / 2 - yaw_of(obj[:, 3:])), math.pi
         )
-        yaw = yaw_of(s.tcp[:, 3:]) + turn
+        yaw = _comfortable(yaw_of(s.tcp[:, 3:]) + turn, math.pi, rest)
         offset = s.tcp[:, :3] - obj[:, :3]
         z = torch.tensor([0.0, 0.0, 1.0], device=obj.device)
         carry = rest + offset

@@ -1,0 +1,292 @@
+"""StowHammer: resets over 20 seeds, plans, the tight workspace, scripted goals, save/restore."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch
+
+import tasks  # noqa: F401  (registers the envs)
+from league_ms.envs.scripted import execute_plan
+from league_ms.symbolic.structs import GroundOperator
+from tests.tasks.helpers import assert_rises_to_one
+
+INITIAL = {
+    "HandEmpty()",
+    "AllClosed()",
+    "Closed(cabinet0)",
+    "Closed(cabinet1)",
+    "Resting(hammer0)",
+    "Resting(hammer1)",
+}
+HOLD = torch.tensor([[0.0, 0.0, 0.0, 0.0, 1.0]])
+
+
+def make(goal: str = "train") -> gym.Env:
+    return gym.make("StowHammer-v0", obs_mode="state", render_backend="none", goal=goal)
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = make()
+    yield e
+    e.close()
+
+
+def ground(u, text: str) -> GroundOperator:
+    return next(op for op in u.ground_operators if str(op) == text)
+
+
+def run_plan_checking_model(env) -> list:
+    """Execute the oracle plan one operator at a time; after each, the parsed state must be
+    exactly the STRIPS successor of the state before it (the domain models the env)."""
+    u = env.unwrapped
+    outcomes = []
+    for op in u.oracle_plan(0):
+        before = u.symbolic_state(0)
+        assert op.applicable(before), f"{op}: PRE does not hold in {sorted(map(str, before))}"
+        result = execute_plan(env, [op], horizon=250)
+        outcome = result.outcomes[0]
+        assert bool(outcome.effects_held.all()), f"{op}: effects not reached in {outcome.steps}"
+        assert_rises_to_one(outcome.rewards[:, 0], str(op))
+        after = u.symbolic_state(0)
+        predicted = op.apply(before)
+        assert after == predicted, (
+            f"{op}: parsed {sorted(map(str, after - predicted))} extra, "
+            f"{sorted(map(str, predicted - after))} missing"
+        )
+        outcomes.append(outcome)
+    return outcomes
+
+
+def closes_before_opening(plan: list[str]) -> bool:
+    """Every Pull after the first comes after a Push of the previously opened cabinet."""
+    opened = None
+    for step in plan:
+        if step.startswith("Pull("):
+            if opened is not None:
+                return False
+            opened = step[5:-1]
+        elif step == f"Push({opened})":
+            opened = None
+    return True
+
+
+def test_resets_over_20_seeds(env) -> None:
+    u = env.unwrapped
+    cfg = u.config
+    lo = torch.tensor(cfg.hammer_xy_low) - 1e-4
+    hi = torch.tensor(cfg.hammer_xy_high) + 1e-4
+    for seed in range(20):
+        env.reset(seed=seed)
+        assert {str(a) for a in u.symbolic_state(0)} == INITIAL, f"seed {seed}"
+        xy = torch.stack([h.pose.p[0, :2] for h in u.graspables])
+        assert torch.all(xy >= lo) and torch.all(xy <= hi), f"seed {seed}: hammers at {xy}"
+        assert torch.linalg.norm(xy[0] - xy[1]) >= cfg.hammer_separation - 1e-4
+        torch.testing.assert_close(u.extensions(), torch.zeros(1, 2), atol=1e-4, rtol=0)
+        poses = torch.stack([h.pose.raw_pose[0] for h in u.graspables])
+        for _ in range(5):
+            env.step(HOLD)
+        moved = torch.stack([h.pose.raw_pose[0] for h in u.graspables]) - poses
+        assert moved.abs().max() < 2e-3, f"seed {seed}: hammers moved by {moved}"
+        assert u.extensions().abs().max() < 1e-3
+
+
+def test_features_follow_the_contract_layouts(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    x = u.object_features()
+    assert x["hammer0"].shape == (1, 10) and x["cabinet0"].shape == (1, 9)
+    torch.testing.assert_close(x["hammer0"][0, 7:], torch.tensor(u.config.hammer.handle_half))
+    # cabinet: handle pose, extension 0, travel; the handle moves with the drawer
+    assert x["cabinet0"][0, 7].item() == pytest.approx(0.0, abs=1e-4)
+    assert x["cabinet0"][0, 8].item() == pytest.approx(u.config.cabinet.travel)
+    state = u.get_state_dict()
+    state["articulations"]["cabinet0"][0, -2] = 0.05  # qpos of the drawer joint
+    u.set_state_dict(state)
+    moved = u.object_features()["cabinet0"]
+    assert moved[0, 7].item() == pytest.approx(0.05, abs=1e-5)
+    shift = moved[0, :3] - x["cabinet0"][0, :3]
+    pull_dir = torch.tensor([-1.0, 0.0, 0.0])  # cabinet0 opens toward the robot (-x)
+    torch.testing.assert_close(shift, 0.05 * pull_dir, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("goal", "length", "last"),
+    [
+        ("train", 8, "Push"),
+        ("test_swapped", 8, "Push"),
+        ("test_hammer1_cabinet0_open", 5, "Pull(cabinet1)"),
+    ],
+)
+def test_plans_close_one_drawer_before_opening_the_other(goal: str, length: int, last: str):
+    e = make(goal)
+    try:
+        for seed in range(3):
+            e.reset(seed=seed)
+            plan = [str(op) for op in e.unwrapped.oracle_plan(0)]
+            assert len(plan) == length, plan
+            assert plan[0].startswith("Pull(") and plan[-1].startswith(last), plan
+            assert closes_before_opening(plan), plan
+    finally:
+        e.close()
+
+
+def test_pull_needs_every_drawer_closed(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    state = u.symbolic_state(0)
+    opened = ground(u, "Pull(cabinet0)").apply(state)
+    assert not ground(u, "Pull(cabinet1)").applicable(opened)
+    assert ground(u, "Pull(cabinet1)").applicable(ground(u, "Push(cabinet0)").apply(opened))
+
+
+def test_an_open_drawer_blocks_the_other_physically(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    result = execute_plan(env, [ground(u, "Pull(cabinet0)")], horizon=150)
+    assert bool(result.outcomes[0].effects_held.all())
+    # the symbolic precondition is off, but try anyway with the scripted Pull on cabinet1
+    pull = u.scripted_skills()["Pull"]
+    pull.reset()
+    args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
+    longest = 0.0
+    for _ in range(150):
+        env.step(pull.act(args))
+        longest = max(longest, float(u.extensions()[0, 1]))
+    atoms = {str(a) for a in u.symbolic_state(0)}
+    assert "Open(cabinet1)" not in atoms and "Open(cabinet0)" in atoms, sorted(atoms)
+    assert longest < u.config.open_extension - 0.01, f"cabinet1 opened to {longest:.3f} m"
+    assert longest > 0.03, "the scripted Pull did not even try"
+
+
+def test_scripted_plan_reaches_the_training_goal(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    outcomes = run_plan_checking_model(env)
+    assert len(outcomes) == 8
+    assert bool(u.evaluate()["success"].all())
+    assert outcomes[-1].progress[-1, 0].item() == 1.0
+    progress = torch.cat([o.progress[:, 0] for o in outcomes])
+    assert torch.all(progress[1:] >= progress[:-1] - 0.34 / 8), "task progress fell back"
+    atoms = {str(a) for a in u.symbolic_state(0)}
+    assert {"InCabinet(hammer0, cabinet0)", "InCabinet(hammer1, cabinet1)", "AllClosed()"} <= atoms
+
+
+@pytest.mark.parametrize(("goal", "seed"), [("test_swapped", 1), ("test_hammer1_cabinet0_open", 2)])
+def test_scripted_plan_reaches_the_test_goals(goal: str, seed: int) -> None:
+    e = make(goal)
+    try:
+        e.reset(seed=seed)
+        outcomes = run_plan_checking_model(e)
+        info = e.unwrapped.evaluate()
+        assert bool(info["success"].all()) and info["task_progress"].item() == 1.0
+        assert outcomes[-1].progress[-1, 0].item() == 1.0
+    finally:
+        e.close()
+
+
+def test_rewards_stay_in_unit_interval_and_are_one_exactly_at_the_effects(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=4)
+    gen = torch.Generator().manual_seed(0)
+    ids = torch.arange(len(u.ground_operators))
+    for _ in range(25):
+        env.step(torch.rand((1, 5), generator=gen) * 2 - 1)
+        atoms = u.current_atoms()
+        for i in ids.tolist():
+            r = u.operator_reward(torch.tensor([i]), atoms=atoms)
+            assert 0.0 <= r.item() <= 1.0
+            assert (r.item() == 1.0) == bool(u.effects_hold(torch.tensor([i]), atoms))
+
+
+def test_save_restore_carries_joint_states(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=3)
+    pull = u.scripted_skills()["Pull"]
+    pull.reset()
+    args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
+    for _ in range(35):  # mid-pull: hand on the handle, drawer moving
+        env.step(pull.act(args))
+    ext = u.extensions().clone()
+    assert 0.01 < float(ext[0, 1]) < u.config.open_extension, ext
+    state = u.get_state_dict()
+    feats = {k: v.clone() for k, v in u.object_features().items()}
+    atoms = u.current_atoms().clone()
+    grasped = u.step_state().extra["handle_grasped"].clone()
+    a = pull.act(args)
+    for _ in range(15):
+        env.step(pull.act(args))
+    assert float(u.extensions()[0, 1]) > float(ext[0, 1]) + 0.02
+    u.set_state_dict(state)
+    torch.testing.assert_close(u.extensions(), ext, atol=1e-5, rtol=0)
+    for name, x in u.object_features().items():
+        torch.testing.assert_close(x, feats[name], atol=1e-4, rtol=0)
+    assert torch.equal(u.current_atoms(), atoms)
+    assert torch.equal(u.step_state().extra["handle_grasped"], grasped) and bool(grasped[0, 1])
+    # identical actions from the restored state give the same drawer motion
+    env.step(a)
+    first = u.extensions().clone()
+    u.set_state_dict(state)
+    env.step(a)
+    torch.testing.assert_close(u.extensions(), first, atol=1e-6, rtol=0)
+
+
+def test_same_seed_same_episode(env) -> None:
+    u = env.unwrapped
+    runs = []
+    for _ in range(2):
+        env.reset(seed=11)
+        pull = u.scripted_skills()["Pull"]
+        args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet0)"))]
+        for _ in range(30):
+            env.step(pull.act(args))
+        runs.append(torch.cat([x for x in u.object_features().values()], -1))
+    torch.testing.assert_close(runs[0], runs[1], atol=0, rtol=0)
+    env.reset(seed=12)
+    other = torch.stack([h.pose.raw_pose[0] for h in u.graspables])
+    env.reset(seed=11)
+    assert not torch.allclose(other, torch.stack([h.pose.raw_pose[0] for h in u.graspables]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("goal", ["train", "test_swapped", "test_hammer1_cabinet0_open"])
+@pytest.mark.parametrize("seed", range(10))
+def test_scripted_plan_every_seed(goal: str, seed: int) -> None:
+    e = make(goal)
+    try:
+        e.reset(seed=seed)
+        run_plan_checking_model(e)
+        assert bool(e.unwrapped.evaluate()["success"].all())
+    finally:
+        e.close()
+
+
+@pytest.mark.gpu
+def test_batched_gpu_envs_solve_the_training_goal() -> None:
+    e = gym.make(
+        "StowHammer-v0",
+        num_envs=4,
+        sim_backend="physx_cuda",
+        render_backend="none",
+        obs_mode="state",
+    )
+    try:
+        u = e.unwrapped
+        _, info = e.reset(seed=[0, 1, 2, 3])
+        assert u.device.type == "cuda" and info["atoms"].shape == (4, len(u.atom_index))
+        for i in range(4):
+            assert {str(a) for a in u.symbolic_state(i)} == INITIAL
+        plan = u.oracle_plan(0)
+        assert all(u.oracle_plan(i) == plan for i in range(4))
+        result = execute_plan(e, plan, horizon=250)
+        assert result.all_effects_held, [
+            (str(o.operator), o.effects_held.tolist()) for o in result.outcomes
+        ]
+        assert bool(result.success.all()) and torch.all(result.task_progress == 1.0)
+        state = u.get_state_dict(env_idx=torch.tensor([1, 3], device=u.device))
+        ext = u.extensions()[[1, 3]].clone()
+        u.set_state_dict(state, env_idx=torch.tensor([1, 3], device=u.device))
+        torch.testing.assert_close(u.extensions()[[1, 3]], ext, atol=1e-5, rtol=0)
+    finally:
+        e.close()
