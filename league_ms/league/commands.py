@@ -13,6 +13,7 @@ import tyro
 
 from league_ms.config import ConfigError, apply_overrides, dump_config, load_config
 from league_ms.league.config import LeagueConfig
+from league_ms.methods import METHODS, method_runner
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 
@@ -82,12 +83,12 @@ def load_league_config(
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Train skills with LEAGUE on a task; writes runs/<task>/<method>/<seed>-<time>/."""
+    """Train skills with a method on a task; writes runs/<task>/<method>/<seed>-<time>/."""
 
     task: Annotated[str, tyro.conf.Positional] = "StackAtTarget"
     """task name, e.g. StackAtTarget (see `league-ms tasks`)"""
     method: str = "league"
-    """league (baselines: see `league-ms tasks`)"""
+    """league, or a baseline (listed by `league-ms tasks`)"""
     config: str | None = None
     """YAML config (default: configs/<task>.yaml)"""
     seed: int | None = None
@@ -103,7 +104,6 @@ class TrainConfig:
 
 
 def train_main(cfg: TrainConfig) -> int:
-    from league_ms.league.curriculum import run_curriculum
     from league_ms.league.plots import plot_proficiency, plot_progress
     from league_ms.league.runs import RunDir, RunError
 
@@ -124,8 +124,10 @@ def train_main(cfg: TrainConfig) -> int:
                 init_skills=cfg.init_skills,
                 **{"curriculum.budget_steps": cfg.budget},
             )
-            if league.method != "league":
-                raise ConfigError(f"method {league.method!r} is not available yet (have: league)")
+            if league.method not in METHODS:
+                raise ConfigError(
+                    f"unknown method {league.method!r}; methods: {', '.join(METHODS)}"
+                )
             run = RunDir.create(
                 league.runs_dir, task_id, league.method, league.seed, dump_config(league)
             )
@@ -136,7 +138,8 @@ def train_main(cfg: TrainConfig) -> int:
     if league.sim_backend == "cpu":
         # the learner shares the cores with the env workers; one thread each is fastest
         torch.set_num_threads(1)
-    state = run_curriculum(league, run, resume=cfg.resume is not None, progress=cfg.progress)
+    runner = method_runner(league.method)
+    state = runner(league, run, resume=cfg.resume is not None, progress=cfg.progress)
     records = run.metrics()
     plot_progress(records, run.plots_dir / "progress.png", f"LEAGUE {league.task}")
     plot_proficiency(records, run.plots_dir / "proficiency.png", f"skills in {league.task}")
@@ -331,7 +334,7 @@ def tasks_main(cfg: TasksConfig) -> int:
                 print(f"      EFF+ {sorted(map(str, op.add_effects))}")
                 print(f"      EFF- {sorted(map(str, op.delete_effects))}")
         print(f"  goals: {', '.join(symbols.problems)}")
-    print("methods: league")
+    print(f"methods: {', '.join(METHODS)}")
     return 0
 
 
