@@ -33,6 +33,8 @@ class CurriculumConfig:
     """How R_psi feeds the learner (league_ms.envs.skill_env.RewardMode)."""
     scripted: tuple[str, ...] = ()
     """Operators executed by the task's scripted skills and never trained (tests, ablations)."""
+    full_state: bool = False
+    """Skills observe every object instead of EXTRACT(x, op) (the Symb+RL ablation)."""
 
     def __post_init__(self) -> None:
         for name in ("episodes_per_round", "train_steps", "max_rounds", "budget_steps"):

@@ -79,7 +79,7 @@ def init_learners(
     for op in env.operators:
         if op.name in cfg.curriculum.scripted:
             continue
-        extract = SkillObservation(env, op.name)
+        extract = SkillObservation(env, op.name, cfg.curriculum.full_state)
         extracts[op.name] = extract
         if op.name in state.learners:
             continue
@@ -97,7 +97,9 @@ def skill_policies(env: LeagueTaskEnv, cfg: LeagueConfig, state: CurriculumState
         if op.name in cfg.curriculum.scripted:
             skills[op.name] = ScriptedSkill(op.name)
         else:
-            skills[op.name] = LearnedSkill(op.name, state.learners[op.name])
+            skills[op.name] = LearnedSkill(
+                op.name, state.learners[op.name], cfg.curriculum.full_state
+            )
     return skills
 
 
@@ -109,6 +111,7 @@ def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
         operator=operator,
         horizon=ex.horizon,
         reward_mode=cfg.curriculum.reward_mode,
+        full_state=cfg.curriculum.full_state,
         approach=approach,
         approach_height=ex.approach_height,
         approach_param=param or 0,
@@ -224,11 +227,14 @@ def load_state(
     return state
 
 
-def save_skills(run: RunDir, env: LeagueTaskEnv, state: CurriculumState) -> None:
+def save_skills(
+    run: RunDir, env: LeagueTaskEnv, state: CurriculumState, full_state: bool = False
+) -> None:
     library = SkillLibrary(run.path / "skills")
     ops = {op.name: op for op in env.operators}
     for name, learner in state.learners.items():
-        library.save(ops[name], learner, SkillObservation(env, name).layout, type(env).__name__)
+        layout = SkillObservation(env, name, full_state).layout
+        library.save(ops[name], learner, layout, type(env).__name__)
 
 
 def run_curriculum(
@@ -301,7 +307,7 @@ def run_curriculum(
                     {"kind": "eval", "round": state.round, "step": state.env_steps, **ev.record()}
                 )
                 record["eval_progress"] = ev.progress_mean
-            save_skills(run, env, state)
+            save_skills(run, env, state, cur.full_state)
             save_state(run, state, buffers)
             bar.n = min(state.env_steps, cur.budget_steps)
             bar.set_postfix(
