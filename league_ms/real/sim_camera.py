@@ -68,6 +68,9 @@ def _box_shapes(component: Any) -> list[tuple[F64, F64]]:
 
 
 def _physx_component(entity: Any) -> Any:
+    """The physx body of an actor's entity (links are physx components themselves)."""
+    if hasattr(entity, "get_collision_shapes"):
+        return entity
     for c in entity.components:
         if hasattr(c, "get_collision_shapes"):
             return c
