@@ -125,11 +125,18 @@ def bench_task(task: str, cfg: BenchMotionConfig, progress: Progress | None = No
         kwargs |= {"robot_uids": "panda", "control_mode": "pd_ee_target_delta_pose"}
     env = gym.make(task, **kwargs)
     results, reached, trace_free = [], [], []
+    reset_errors: list[str] = []
     try:
         targets = _targets(env, task)
         bar = progress.add_task(task, total=cfg.scenes) if progress else None
         for i in range(cfg.scenes):
-            env.reset(seed=cfg.seed + i)
+            try:
+                env.reset(seed=cfg.seed + i)
+            except Exception as err:  # a task that cannot build this scene is not a motion failure
+                reset_errors.append(f"seed {cfg.seed + i}: {type(err).__name__}")
+                if progress is not None and bar is not None:
+                    progress.advance(bar)
+                continue
             for name in targets:
                 if not cfg.execute:
                     env.reset(seed=cfg.seed + i)  # every plan from the reset configuration
@@ -149,6 +156,10 @@ def bench_task(task: str, cfg: BenchMotionConfig, progress: Progress | None = No
         env.close()
     ok = [r for r in results if r.ok]
     failures = Counter(r.status.value for r in results if not r.ok)
+    if reset_errors:
+        failures[f"scenes skipped (reset failed: {'; '.join(reset_errors[:3])})"] = len(
+            reset_errors
+        )
     total_time = sum(r.timings.total for r in results)
     return {
         "task": task,

@@ -78,7 +78,7 @@ class PlannerConfig:
     range: float = 0.0
     """Planner step size in rad; 0 keeps OMPL's default (0.2 x extent for RRTConnect)."""
     replans: int = 2
-    """Extra searches (each with a 4x finer edge-check resolution) after a dense-check failure."""
+    """Extra searches after a dense-check failure (edges then checked at the dense spacing)."""
 
     def __post_init__(self) -> None:
         if self.planner in UNSUPPORTED_PLANNERS:
@@ -101,14 +101,33 @@ def _make_planner(si: ob.SpaceInformation, cfg: PlannerConfig) -> ob.Planner:
     return planner
 
 
+class _DenseMotionValidator(ob.MotionValidator):
+    """Checks an edge at the dense re-check's spacing (no robot point moves > 1 cm per check).
+
+    Slower than OMPL's discrete validator (a Python loop, more states), so it is used only to
+    re-plan after a path failed the dense re-check: every edge it accepts passes that check.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, checker: CollisionChecker, dof: int) -> None:
+        super().__init__(si)
+        self.checker = checker
+        self.dof = dof
+
+    def checkMotion(self, s1: ob.State, s2: ob.State) -> bool:
+        qa = np.array(s1[0 : self.dof])
+        qb = np.array(s2[0 : self.dof])
+        n = self.checker.segment_steps(qa, qb)
+        return all(self.checker.is_valid(qa + (k / n) * (qb - qa)) for k in range(1, n + 1))
+
+
 def _setup(
     checker: CollisionChecker,
     start: np.ndarray,
     goals: list[np.ndarray],
     cfg: PlannerConfig,
-    resolution: float,
+    dense_edges: bool,
 ) -> og.SimpleSetup:
-    """A fresh OMPL problem (the edge-check resolution is fixed once the space is set up)."""
+    """A fresh OMPL problem; `dense_edges` swaps in the dense-spacing motion validator."""
     robot = checker.robot
     dof = len(robot.lower)
     space = ob.RealVectorStateSpace(dof)
@@ -120,7 +139,11 @@ def _setup(
     ss = og.SimpleSetup(space)
     ss.setStateValidityChecker(lambda s: checker.is_valid(np.array(s[0:dof])))
     si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(resolution)
+    si.setStateValidityCheckingResolution(cfg.resolution)
+    if dense_edges:
+        validator = _DenseMotionValidator(si, checker, dof)
+        si.setMotionValidator(validator)
+        ss._league_validator = validator  # keep the Python object alive with the setup
     start_state = space.allocState()
     start_state[0:dof] = [float(v) for v in np.clip(start, robot.lower, robot.upper)]
     ss.setStartState(start_state)
@@ -144,8 +167,8 @@ def plan_joint_path(
     """Plan from `start` to any of `goals` (collision-free IK solutions) in the padded view.
 
     A path that fails the dense re-check (it clipped an obstacle between two edge checks, which
-    can happen where the padding is relaxed, next to the goal) is re-planned with a 4x finer
-    edge-check resolution, up to `replans` times within the time limit.
+    can happen where the padding is relaxed, next to the goal) is re-planned, up to `replans`
+    times within the time limit, with edges checked at the dense re-check's own spacing.
     """
     cfg = config or PlannerConfig()
     timings = timings or MotionTimings()
@@ -158,7 +181,7 @@ def plan_joint_path(
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             break
-        ss = _setup(checker, start, goals, cfg, cfg.resolution / 4**attempt)
+        ss = _setup(checker, start, goals, cfg, dense_edges=attempt > 0)
         si = ss.getSpaceInformation()
         t0 = time.perf_counter()
         ptc = ob.plannerOrTerminationCondition(

@@ -117,6 +117,11 @@ def time_parameterize(
         raise TrajectoryError(
             f"waypoints must be [n >= 1, {len(velocity_limits)}], got shape {q.shape}"
         )
+    keep = [0]  # drop repeated waypoints: zero-length segments have no speed profile
+    for i in range(1, len(q)):
+        if np.abs(q[i] - q[keep[-1]]).max() >= 1e-12:
+            keep.append(i)
+    q = q[keep]
     if len(q) == 1:
         q = np.concatenate([q, q])
     vmax = np.asarray(velocity_limits) * config.velocity_scale
@@ -124,7 +129,7 @@ def time_parameterize(
     durations, speeds, accels = [], [], []
     for a_q, b_q in itertools.pairwise(q):
         delta = np.abs(b_q - a_q)
-        if delta.max() < 1e-12:
+        if delta.max() < 1e-12:  # only a single repeated waypoint remains
             durations.append(0.0)
             speeds.append(1.0)
             accels.append(1.0)

@@ -152,7 +152,7 @@ def test_configs_reject_bad_values():
     assert IKConfig().max_solutions >= 1
 
 
-def test_dense_check_failures_are_replanned_at_finer_resolution():
+def test_dense_check_failures_are_replanned_with_dense_edge_checks():
     """Edge checks ~6 rad apart let the first path cut through a 2 mm wall; the re-plans don't."""
     wall = box("wall", [0.6, 0.0, 0.3], [0.3, 0.001, 0.3])
     a, b = REST_Q.copy(), REST_Q.copy()

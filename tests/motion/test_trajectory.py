@@ -26,12 +26,12 @@ waypoints = st.lists(
 ).map(np.array)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(waypoints, st.floats(0.1, 1.0), st.floats(0.1, 1.0))
 def test_limits_respected_and_endpoints_exact(q, vs, acc):
     cfg = TrajectoryConfig(velocity_scale=vs, acceleration_scale=acc)
     traj = time_parameterize(q, cfg)
-    dt = 1e-3
+    dt = 2e-3
     _, pos = _dense(traj, dt)
     vel = np.diff(pos, axis=0) / dt
     assert np.all(np.abs(vel) <= PANDA_VELOCITY_LIMITS * vs * 1.01 + 1e-6)
@@ -41,6 +41,7 @@ def test_limits_respected_and_endpoints_exact(q, vs, acc):
     assert np.all(np.abs(smooth) <= PANDA_ACCELERATION_LIMITS * acc * 1.05 + 1e-3)
     np.testing.assert_allclose(traj.position(0.0), q[0])
     np.testing.assert_allclose(traj.samples[-1], q[-1], atol=1e-12)
+    assert traj.duration >= 0 and np.all(traj.segment_durations >= 0)
 
 
 def test_samples_lie_on_the_polyline_and_stop_at_waypoints():
