@@ -42,6 +42,7 @@ from league_ms.envs.articulated import (
     GraspableSpec,
     build_coffee_machine,
     build_drawer_cabinet,
+    compose,
     from_local,
     lid_edge,
     to_local,
@@ -165,8 +166,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
         self.machine.set_lid_angle(torch.full((b,), cfg.machine.lid_max_angle, device=dev))
         # the pod lies in the closed tray: offsets in the handle frame of the closed drawer
         geo = cfg.cabinet
-        handle = Pose.create_from_pq(p=cab_p, q=cab_q) * Pose.create(geo.handle_in_link)
-        frame = handle.raw_pose
+        frame = compose(torch.cat([cab_p, cab_q], -1), geo.handle_in_link)
         off = torch.stack(
             [
                 uniform(*cfg.pod_front_range),
@@ -184,7 +184,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
     # Machine features and relations
 
     def _other_poses_world(self) -> dict[str, torch.Tensor]:
-        return {"machine": self.machine.holder_pose().raw_pose}
+        return {"machine": self.machine.holder_pose()}
 
     def _other_feature_extras(self) -> dict[str, torch.Tensor]:
         s = self.step_state()
