@@ -66,3 +66,11 @@ def test_bad_execution_config_is_refused() -> None:
         ExecutionConfig(on_failure="panic")
     with pytest.raises(ValueError, match="horizon"):
         ExecutionConfig(horizon=0)
+
+
+def test_motion_planned_approach_then_skills_reach_the_goal(env) -> None:
+    env.reset(seed=0)
+    cfg = ExecutionConfig(horizon=150, approach="motion")
+    result = try_solve_task(env, scripted_skills(env), cfg)
+    assert bool(result.success[0]) and float(result.progress[0]) == pytest.approx(1.0)
+    assert [a.operator for a in result.attempts] == ["Pick", "Place", "Pick", "Place"]
