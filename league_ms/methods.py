@@ -15,6 +15,11 @@ from typing import Any
 # name -> "module:function", imported on use so `league-ms train` loads only what it runs
 METHODS: dict[str, str] = {
     "league": "league_ms.league.curriculum:run_curriculum",
+    "sac": "league_ms.baselines.sac:run_sac",
+    "crl": "league_ms.baselines.crl:run_crl",
+    "hrl": "league_ms.baselines.hrl:run_hrl",
+    "symb-mp": "league_ms.baselines.symb_mp:run_symb_mp",
+    "symb-rl": "league_ms.baselines.symb_rl:run_symb_rl",
 }
 
 
