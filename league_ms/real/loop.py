@@ -98,9 +98,12 @@ class StepRecord:
     trajectory_files: tuple[Path, ...] = ()
     image_file: Path | None = None
     confirmed: bool | None = None
-    """After the NEXT perception: did the real outcome contain F(x, w)? (None: not known)."""
+    """After the NEXT perception: does the real outcome contain F(x, w), without the atoms the
+    operator deletes? (None: not known)."""
     missing_after: tuple[str, ...] = ()
     """Expected atoms the next perception did not find."""
+    unexpected_after: tuple[str, ...] = ()
+    """Atoms the operator deletes that the next perception still found."""
     error: str | None = None
     seconds: dict[str, float] = field(default_factory=dict)
 
@@ -116,6 +119,7 @@ class StepRecord:
             "operator": str(self.operator) if self.operator else None,
             "confirmed": self.confirmed,
             "missing_after": list(self.missing_after),
+            "unexpected_after": list(self.unexpected_after),
             "error": self.error,
             "seconds": {k: round(v, 3) for k, v in self.seconds.items()},
             "image": str(self.image_file) if self.image_file else None,
@@ -258,9 +262,12 @@ class RealLoop:
             raise
         rec.atoms = rec.sync.atoms
         if previous is not None and previous.run is not None:
+            op = previous.run.operator
             lost = previous.run.expected - rec.atoms
-            previous.confirmed = not lost
+            kept = (op.delete_effects - op.add_effects) & rec.atoms
+            previous.confirmed = not lost and not kept
             previous.missing_after = tuple(sorted(map(str, lost)))
+            previous.unexpected_after = tuple(sorted(map(str, kept)))
         if bool(env.goal_holds()[0]):
             self._write_image(rec, image, estimate, [*status, "goal holds"])
             return LoopStatus.SUCCESS

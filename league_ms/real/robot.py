@@ -133,13 +133,18 @@ class SimRobot:
 
     @classmethod
     def make(
-        cls, task_id: str, seed: int, config: SimRobotConfig | None = None, **env_kwargs: Any
+        cls,
+        task_id: str,
+        seed: int,
+        config: SimRobotConfig | None = None,
+        reset_options: dict[str, Any] | None = None,
+        **env_kwargs: Any,
     ) -> SimRobot:
-        """A fresh task env reset with `seed` as the "real" scene."""
+        """A fresh task env reset with `seed` (and `reset_options`) as the "real" scene."""
         from league_ms.envs.skill_env import make_task_env
 
         env = make_task_env(task_id, control_mode=cls.CONTROL_MODE, **env_kwargs)
-        env.reset(seed=seed)
+        env.reset(seed=seed, options=reset_options or {})
         return cls(env, config)
 
     def _measured_width(self) -> float:

@@ -1,0 +1,116 @@
+"""Bad images from a rendered StackThreeAtTarget scene: an occluded tag, motion blur, a wrong
+tag id and an image of the wrong size each give the right report or typed error, and no bad
+estimate gets through to the simulator (or to a trajectory: see test_loop)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from league_ms.perception import ImageSizeError, parse_perception_config
+from league_ms.real.errors import MissingTaskObjectError
+from league_ms.real.sim_camera import SimTagSource
+from league_ms.real.sync import sync
+from tests.real.conftest import CONFIGS
+
+
+@pytest.fixture(scope="module")
+def clean(stack_world):
+    """The rendered scene (seed 3: all cubes on the table) and its detections."""
+    stack_world.real.env.reset(seed=3)
+    image = stack_world.source.render()
+    return image, stack_world.perceiver.detect(image)
+
+
+def cover_tags(image: np.ndarray, detections, tag_ids) -> np.ndarray:
+    """Paint table-coloured quads (1.6x the black square: tag + white ring) over tags."""
+    out = image.copy()
+    colour = tuple(int(c) for c in np.median(image.reshape(-1, 3), axis=0))
+    for tid in tag_ids:
+        c = detections.by_id[tid].corners
+        centre = c.mean(0)
+        quad = np.round(centre + 1.6 * (c - centre)).astype(np.int32)
+        cv2.fillConvexPoly(out, quad, colour)
+    return out
+
+
+def cube_tags(world, cube: str) -> list[int]:
+    return list(world.config.object(cube).tag_ids)
+
+
+def test_occluded_object_is_reported_missing_and_sync_refuses(stack_world, clean):
+    w = stack_world
+    image, dets = clean
+    seen = [t for t in cube_tags(w, "cube2") if t in dets.by_id]
+    assert len(seen) >= 2  # top + a side face
+    est = w.perceiver.perceive([cover_tags(image, dets, seen)] * 3)
+    assert set(est.missing) == {"cube2"} and set(est.objects) == {"cube1", "cube3", "target"}
+    w.assert_estimate_accurate(est)
+    with pytest.raises(MissingTaskObjectError, match="cube2: not estimated") as e:
+        sync(w.plan, est, w.bindings, w.real.state())
+    assert "not detected" in e.value.reasons["cube2"]
+
+
+def test_one_occluded_tag_is_covered_by_the_others(stack_world, clean):
+    w = stack_world
+    image, dets = clean
+    seen = [t for t in cube_tags(w, "cube2") if t in dets.by_id]
+    est = w.perceiver.perceive([cover_tags(image, dets, seen[:1])] * 3)
+    assert not est.missing
+    assert seen[0] not in est.objects["cube2"].tag_ids
+    w.assert_estimate_accurate(est)
+    report = sync(w.plan, est, w.bindings, w.real.state())
+    assert report.atoms == w.real.env.symbolic_state(0)
+
+
+@pytest.mark.parametrize("length", [3, 4, 9])
+def test_motion_blur_never_gives_a_wrong_pose(stack_world, clean, length):
+    """Blur over `length` px (a tag cell is ~4 px here): what is estimated is accurate, what is
+    not is reported as blurred, and then the sync refuses."""
+    w = stack_world
+    image, _ = clean
+    kernel = np.zeros((length, length), np.float32)
+    kernel[length // 2, :] = 1.0 / length  # horizontal motion
+    blurred = cv2.filter2D(image, -1, kernel)
+    est = w.perceiver.perceive([blurred] * 3)
+    w.assert_estimate_accurate(est)  # whatever is estimated is right
+    if length == 3:
+        assert not est.missing
+        return
+    assert est.missing
+    if length == 9:
+        assert set(est.missing) == {"cube1", "cube2", "cube3", "target"}
+    for miss in est.missing.values():
+        # blurred more than the gate allows: rejected by the blur gate, by name; far more:
+        # libapriltag finds no quad at all
+        assert "edges rise over" in miss.message or "not detected" in miss.message, miss.message
+    if length == 4:
+        assert all("edges rise over" in m.message for m in est.missing.values())
+    with pytest.raises(MissingTaskObjectError):
+        sync(w.plan, est, w.bindings, w.real.state())
+
+
+def test_wrong_tag_ids_are_reported_not_used(stack_world):
+    """cube2 wears tags with ids nobody configured: they are seen, reported, and ignored."""
+    w = stack_world
+    data = yaml.safe_load((CONFIGS / "stack_three_at_target.yaml").read_text())
+    for k, tag in enumerate(data["objects"]["cube2"]["tags"]):
+        tag["id"] = 100 + k
+    mislabelled = parse_perception_config(data, "mislabelled")
+    source = SimTagSource(w.real.env, mislabelled, w.bindings)
+    w.real.env.reset(seed=3)
+    est = w.perceiver.perceive_source(source)
+    assert est.unknown_tag_ids and est.unknown_tag_ids <= set(range(100, 105))
+    assert set(est.missing) == {"cube2"}
+    w.assert_estimate_accurate(est)
+    with pytest.raises(MissingTaskObjectError, match="cube2"):
+        sync(w.plan, est, w.bindings, w.real.state())
+
+
+def test_wrong_image_size_is_a_typed_error(stack_world, clean):
+    image, _ = clean
+    small = cv2.resize(image, (640, 360))
+    with pytest.raises(ImageSizeError, match="image is 640x360 but the camera model is 1280x720"):
+        stack_world.perceiver.perceive([small])
