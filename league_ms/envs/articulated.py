@@ -23,7 +23,6 @@ import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-import numpy as np
 import sapien
 import torch
 from mani_skill.envs.scene import ManiSkillScene
@@ -62,14 +61,21 @@ def quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     )
 
 
-def compose(frame: torch.Tensor, local: sapien.Pose) -> torch.Tensor:
-    """[N, 7] poses `frame` [N, 7] (position + wxyz) followed by a constant `local` pose.
+def compose(frame: torch.Tensor, local: sapien.Pose | torch.Tensor) -> torch.Tensor:
+    """[N, 7] poses `frame` [N, 7] (position + wxyz) followed by a constant `local` pose
+    (a sapien.Pose, or a [7] tensor on frame's device, which saves a host copy per call).
 
     The same as ManiSkill's `Pose * Pose` at a fifth of its cost (it runs on every step)."""
-    p = torch.tensor(local.p, dtype=frame.dtype, device=frame.device)
-    q = torch.tensor(local.q, dtype=frame.dtype, device=frame.device)
-    pos = frame[:, :3] + quat_apply(frame[:, 3:], p.expand(frame.shape[0], 3))
-    return torch.cat([pos, quat_multiply(frame[:, 3:], q.expand(frame.shape[0], 4))], dim=-1)
+    if isinstance(local, sapien.Pose):
+        local = pose_tensor(local, frame.device)
+    n = frame.shape[0]
+    pos = frame[:, :3] + quat_apply(frame[:, 3:], local[:3].expand(n, 3))
+    return torch.cat([pos, quat_multiply(frame[:, 3:], local[3:].expand(n, 4))], dim=-1)
+
+
+def pose_tensor(pose: sapien.Pose, device: torch.device | str) -> torch.Tensor:
+    """[7] position + wxyz of a sapien.Pose on `device`."""
+    return torch.tensor([*pose.p, *pose.q], dtype=torch.float32, device=device)
 
 
 class GeometryError(ValueError):
@@ -188,11 +194,6 @@ class DrawerCabinetGeometry:
         """How far the handle sticks out of the drawer front."""
         return self.handle_standoff + self.handle_bar
 
-    def exposed_depth(self, extension: float) -> float:
-        """Length of the tray interior outside the carcass at a given extension."""
-        inner_front = -self.half_depth + self.front_thickness - extension
-        return float(np.clip(-self.half_depth - inner_front, 0.0, self.tray_depth))
-
 
 @dataclass
 class DrawerCabinet:
@@ -202,6 +203,7 @@ class DrawerCabinet:
     drawer: Link
     joint: ArticulationJoint
     geometry: DrawerCabinetGeometry
+    _handle: torch.Tensor | None = field(default=None, repr=False)
 
     @property
     def extension(self) -> torch.Tensor:
@@ -210,7 +212,10 @@ class DrawerCabinet:
 
     def handle_pose(self) -> torch.Tensor:
         """[N, 7] world poses of the handle frame."""
-        return compose(self.drawer.pose.raw_pose, self.geometry.handle_in_link)
+        raw = self.drawer.pose.raw_pose
+        if self._handle is None or self._handle.device != raw.device:
+            self._handle = pose_tensor(self.geometry.handle_in_link, raw.device)
+        return compose(raw, self._handle)
 
     def set_extension(self, extension: torch.Tensor) -> None:
         """Set the drawer extension [b] of the envs being reset (zero velocity)."""
@@ -384,6 +389,7 @@ class CoffeeMachine:
     lid: Link
     joint: ArticulationJoint
     geometry: CoffeeMachineGeometry
+    _holder: torch.Tensor | None = field(default=None, repr=False)
 
     @property
     def lid_angle(self) -> torch.Tensor:
@@ -392,7 +398,10 @@ class CoffeeMachine:
 
     def holder_pose(self) -> torch.Tensor:
         """[N, 7] world poses of the holder frame (cavity mouth centre, body axes)."""
-        return compose(self.body.pose.raw_pose, sapien.Pose(p=list(self.geometry.holder_mouth)))
+        raw = self.body.pose.raw_pose
+        if self._holder is None or self._holder.device != raw.device:
+            self._holder = pose_tensor(sapien.Pose(p=list(self.geometry.holder_mouth)), raw.device)
+        return compose(raw, self._holder)
 
     def set_lid_angle(self, angle: torch.Tensor) -> None:
         """Set the lid angle [b] of the envs being reset (zero velocity)."""
@@ -477,7 +486,9 @@ def body_z_axis(q: torch.Tensor) -> torch.Tensor:
     )
 
 
-def lid_edge(holder: torch.Tensor, angle: torch.Tensor, geometry: CoffeeMachineGeometry):
+def lid_edge(
+    holder: torch.Tensor, angle: torch.Tensor, geometry: CoffeeMachineGeometry
+) -> torch.Tensor:
     """[..., 3] centre of the lid's free edge (hinge + L (-cos a, 0, sin a) in body axes).
 
     `holder` [..., 7] is the holder frame (body axes), `angle` [...] the lid angle.
@@ -586,8 +597,10 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         self.graspables = [graspables[n] for n in self.graspable_names]
         self.cabinets = [cabinets[n] for n in self.cabinet_names]
         self.specs = [specs[n] for n in self.graspable_names]
-        self._g_ids = torch.tensor([self.object_index[n] for n in self.graspable_names], device=dev)
-        self._c_ids = torch.tensor([self.object_index[n] for n in self.cabinet_names], device=dev)
+        self._g_cols = [self.object_index[n] for n in self.graspable_names]
+        self._c_cols = [self.object_index[n] for n in self.cabinet_names]
+        self._g_ids = torch.tensor(self._g_cols, device=dev)
+        self._c_ids = torch.tensor(self._c_cols, device=dev)
         n_obj = len(self.objects)
         self._g_slot = torch.zeros(n_obj, dtype=torch.long, device=dev)
         self._g_slot[self._g_ids] = torch.arange(len(self._g_ids), device=dev)
@@ -629,9 +642,9 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
     def _object_poses_world(self) -> torch.Tensor:
         n = self.num_envs
         out = torch.zeros((n, len(self.objects), 7), device=self.device)
-        for i, actor in zip(self._g_ids.tolist(), self.graspables, strict=True):
+        for i, actor in zip(self._g_cols, self.graspables, strict=True):
             out[:, i] = actor.pose.raw_pose
-        for i, cab in zip(self._c_ids.tolist(), self.cabinets, strict=True):
+        for i, cab in zip(self._c_cols, self.cabinets, strict=True):
             out[:, i] = cab.handle_pose()
         for name, p in self._other_poses_world().items():
             out[:, self.object_index[name]] = p

@@ -225,8 +225,9 @@ class CloseLid(WaypointSkill):
 
     Points on the lid are P(phi, r, eps) = hinge + r (-cos phi, 0, sin phi) + eps (sin phi, 0,
     cos phi) in the machine body axes: r along the lid from the hinge, eps along the normal of
-    its top face (the side the gripper pushes from). The push goal leads the measured lid angle
-    by `lead`, so the fingers stay on the lid while it turns.
+    its top face (the side the gripper pushes from). The fingers push `edge_margin` below the
+    free edge, so the palm (3.4 cm above the TCP) stays above the whole lid; the push goal leads
+    the measured lid angle by `lead`, so the fingers stay on the lid while it turns.
     """
 
     operator = "CloseLid"
@@ -235,13 +236,14 @@ class CloseLid(WaypointSkill):
     def __init__(
         self,
         env: ArticulatedTaskEnv,
-        radius: float = 0.065,
+        edge_margin: float = 0.015,
         lead: float = 0.5,
         final_angle: float = 0.6,
         config: ScriptedSkillConfig | None = None,
     ) -> None:
         super().__init__(env, config)
-        self.radius, self.lead, self.final_angle = radius, lead, final_angle
+        self.radius = env.machine.geometry.lid_length - edge_margin
+        self.lead, self.final_angle = lead, final_angle
 
     def _point(self, holder: torch.Tensor, phi: torch.Tensor, r: float, eps: float) -> torch.Tensor:
         g = self.env.machine.geometry
