@@ -141,22 +141,24 @@ def test_pull_needs_every_drawer_closed(env) -> None:
     assert ground(u, "Pull(cabinet1)").applicable(ground(u, "Push(cabinet0)").apply(opened))
 
 
-def test_an_open_drawer_blocks_the_other_physically(env) -> None:
+@pytest.mark.parametrize(("first", "second"), [(0, 1), (1, 0)])
+def test_an_open_drawer_blocks_the_other_physically(env, first: int, second: int) -> None:
     u = env.unwrapped
     env.reset(seed=0)
-    result = execute_plan(env, [ground(u, "Pull(cabinet0)")], horizon=150)
+    result = execute_plan(env, [ground(u, f"Pull(cabinet{first})")], horizon=150)
     assert bool(result.outcomes[0].effects_held.all())
-    # the symbolic precondition is off, but try anyway with the scripted Pull on cabinet1
+    # the symbolic precondition forbids it; try anyway with the scripted Pull on the other one
     pull = u.scripted_skills()["Pull"]
     pull.reset()
-    args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
+    args = u._op_args[u.ground_operator_ids(ground(u, f"Pull(cabinet{second})"))]
     longest = 0.0
     for _ in range(150):
         env.step(pull.act(args))
-        longest = max(longest, float(u.extensions()[0, 1]))
+        longest = max(longest, float(u.extensions()[0, second]))
     atoms = {str(a) for a in u.symbolic_state(0)}
-    assert "Open(cabinet1)" not in atoms and "Open(cabinet0)" in atoms, sorted(atoms)
-    assert longest < u.config.open_extension - 0.01, f"cabinet1 opened to {longest:.3f} m"
+    assert f"Open(cabinet{second})" not in atoms, sorted(atoms)
+    assert f"Open(cabinet{first})" in atoms, "the open drawer was pushed shut"
+    assert longest < u.config.open_extension - 0.02, f"opened to {longest:.3f} m"
     assert longest > 0.03, "the scripted Pull did not even try"
 
 
