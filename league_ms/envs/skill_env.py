@@ -50,16 +50,22 @@ from league_ms.symbolic.structs import LiftedOperator
 ROBOT_SEGMENTS: tuple[tuple[str, int], ...] = (
     ("robot.tcp_pos", 3),
     ("robot.tcp_rot6d", 6),
-    ("robot.gripper_qpos", 2),
-    ("robot.target_offset", 3),
+    ("robot.gripper_opening", 1),
+    ("robot.target_lead", 3),
 )
 """The robot state at the head of every skill observation (robot base frame):
 
-TCP position; TCP orientation as the first two columns of its rotation matrix (continuous, unlike
-a quaternion of a downward gripper whose w hovers around 0 where the sign flips); both finger
-joint positions; and the 5-DoF controller's target minus the TCP position, which is hidden state
-otherwise (pd_ee_target_delta_pose integrates on the target, which runs ahead when blocked).
+TCP position (m); TCP orientation as the first two columns of its rotation matrix (continuous,
+unlike a quaternion of a downward gripper, whose w hovers around 0 where the sign flips); the
+finger opening in [0, 1]; and how far the 5-DoF controller's target leads the TCP, in units of
+one full-scale action step (0.1 m): hidden state otherwise, since pd_ee_target_delta_pose
+integrates on the target, which runs ahead of a blocked or lagging arm.
 """
+
+REL_TCP = "rel_tcp"
+"""Per-object segment `<object>.rel_tcp`: object position minus TCP position (m, base frame),
+robosuite's `gripper_to_<object>_pos` observable. The same numbers are in the absolute poses,
+but a reaching policy learns far faster from the difference than from two ~0.6 m values."""
 
 
 class SkillEnvError(RuntimeError):
@@ -99,6 +105,8 @@ class SkillEnvConfig:
     """Skill horizon H: an episode is truncated after this many policy steps."""
     full_state: bool = False
     """Observe every object (+ a one-hot of the binding) instead of EXTRACT (Symb+RL)."""
+    relative_positions: bool = True
+    """Add each observed object's position relative to the TCP (see REL_TCP)."""
     reward_mode: RewardMode = RewardMode.ABSORBING
     """See RewardMode; info["r_psi"] always carries the raw R_psi in [0, 1]."""
     terminate_on_success: bool = True
@@ -171,7 +179,11 @@ class SkillObservation:
     """
 
     def __init__(
-        self, env: LeagueTaskEnv, operator: LiftedOperator | str, full_state: bool = False
+        self,
+        env: LeagueTaskEnv,
+        operator: LiftedOperator | str,
+        full_state: bool = False,
+        relative_positions: bool = True,
     ) -> None:
         name = operator.name if isinstance(operator, LiftedOperator) else operator
         ops = {op.name: op for op in env.operators}
@@ -180,6 +192,7 @@ class SkillObservation:
         self.env = env
         self.operator = ops[name]
         self.full_state = full_state
+        self.relative_positions = relative_positions
         segments: list[tuple[str, int]] = list(ROBOT_SEGMENTS)
         # per slot: (segment-name prefix, [(block name, size)], objects that may fill it)
         self._slots: list[tuple[str, list[tuple[str, int]], list[int]]] = []
@@ -205,7 +218,11 @@ class SkillObservation:
                                 f"among the objects that can bind {v} of {self.operator.name}"
                             )
                 self._slots.append((v.name, list(blocks.items()), members))
-        slot_segments = [(f"{p}.{b}", n) for p, blocks, _ in self._slots for b, n in blocks]
+        slot_segments = []
+        for prefix, blocks, _ in self._slots:
+            slot_segments += [(f"{prefix}.{b}", n) for b, n in blocks]
+            if relative_positions:
+                slot_segments.append((f"{prefix}.{REL_TCP}", 3))
         if full_state:  # objects first, then the binding one-hots after them
             segments = (
                 segments[: len(ROBOT_SEGMENTS)] + slot_segments + segments[len(ROBOT_SEGMENTS) :]
@@ -220,10 +237,17 @@ class SkillObservation:
         env = self.env
         s = env.step_state()
         tcp = s.tcp
-        fingers = env.agent.robot.get_qpos()[:, -2:]
         target = _arm_target(env)
-        offset = torch.zeros_like(tcp[:, :3]) if target is None else target - tcp[:, :3]
-        return torch.cat([tcp[:, :3], quat_to_rot6d(tcp[:, 3:]), fingers, offset], -1)
+        lead = torch.zeros_like(tcp[:, :3]) if target is None else target - tcp[:, :3]
+        return torch.cat(
+            [
+                tcp[:, :3],
+                quat_to_rot6d(tcp[:, 3:]),
+                s.gripper_opening[:, None],
+                lead / control.POS_SCALE,
+            ],
+            -1,
+        )
 
     def _slot_table(self, feats: dict[str, torch.Tensor], blocks, members) -> torch.Tensor:
         """[N, n_objects, D] features of every object laid out in one slot's blocks."""
@@ -250,16 +274,18 @@ class SkillObservation:
             raise SkillEnvError(f"EXTRACT of {self.operator.name} got another operator's ids")
         args = env._op_args[ids]  # [N, max_arity]
         feats = env.object_features()
-        parts = [self.robot_state()]
+        robot = self.robot_state()
+        parts = [robot]
         arange = torch.arange(env.num_envs, device=env.device)
+        for p, (_, blocks, members) in enumerate(self._slots):
+            table = self._slot_table(feats, blocks, members)
+            x = table[:, members[0]] if self.full_state else table[arange, args[:, p]]
+            parts.append(x)
+            if self.relative_positions:
+                parts.append(x[:, :3] - robot[:, :3])
         if self.full_state:
-            for _, blocks, members in self._slots:
-                parts.append(self._slot_table(feats, blocks, members)[:, members[0]])
             for p in range(len(self.operator.parameters)):
                 parts.append(torch.nn.functional.one_hot(args[:, p], self._n_objects).float())
-        else:
-            for p, (_, blocks, members) in enumerate(self._slots):
-                parts.append(self._slot_table(feats, blocks, members)[arange, args[:, p]])
         return torch.cat(parts, -1)
 
 
@@ -459,7 +485,7 @@ class SkillEnv:
                 f"SkillEnv acts with the 5-DoF action; env control_mode is {env.control_mode!r}"
             )
         self.env = env
-        self.extract = SkillObservation(env, cfg.operator, cfg.full_state)
+        self.extract = SkillObservation(env, cfg.operator, cfg.full_state, cfg.relative_positions)
         self.operator = self.extract.operator
         self.layout = self.extract.layout
         self.num_envs = env.num_envs

@@ -30,7 +30,7 @@ def test_extract_ignores_irrelevant_objects_and_follows_the_bound_one(task_env, 
     after = se.observe()
     changed = ((after - before).abs() > 1e-4)[0]
     touched = {name for name, s in sl.items() if bool(changed[s].any())}
-    assert touched == {"?c.pose"}, touched
+    assert touched == {"?c.pose", "?c.rel_tcp"}, touched
     dx = after[0, sl["?c.pose"]][0] - before[0, sl["?c.pose"]][0]
     assert abs(float(dx) - 0.05) < 1e-5
 
@@ -49,8 +49,10 @@ def test_instances_share_one_layout_and_fill_it_with_their_own_objects(task_env,
         *(n for n, _ in ROBOT_SEGMENTS),
         "?c.pose",
         "?c.half_size",
+        "?c.rel_tcp",
         "?s.pose",
         "?s.half_size",
+        "?s.rel_tcp",
     )
     f1, f2 = feats["Pick(cube1, table)"], feats["Pick(cube2, target)"]
     assert torch.equal(a[:, sl["?c.pose"]], f1["cube1"][:, :7])
@@ -63,7 +65,8 @@ def test_instances_share_one_layout_and_fill_it_with_their_own_objects(task_env,
     # robot state: TCP position and finger joints in the robot base frame
     s = task_env.step_state()
     assert torch.allclose(b[:, sl["robot.tcp_pos"]], s.tcp[:, :3])
-    assert torch.allclose(b[:, sl["robot.gripper_qpos"]], task_env.agent.robot.get_qpos()[:, -2:])
+    assert torch.allclose(b[:, sl["robot.gripper_opening"]], s.gripper_opening[:, None])
+    assert torch.allclose(b[:, sl["?c.rel_tcp"]], f2["cube2"][:, :3] - s.tcp[:, :3], atol=1e-7)
 
 
 def test_layout_is_what_the_library_compares(task_env, pick_pool, approached_pool):
