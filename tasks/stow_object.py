@@ -1,10 +1,11 @@
 """StowObject (paper Sec. IV-E, real-robot variant): stow two objects into two cabinets.
 
 StowHammer with two plain box objects (`item0`, a long bar; `item1`, a shorter block) instead of
-hammers: the same facing cabinets and tight aisle, the same StowHammer operators (Pick, Place,
-Pull, Push; tasks/pddl/stow_object/domain.pddl differs from stow_hammer's only in the graspable
-subtype, which tests/tasks/test_real_variants.py checks), the same contract predicates, features
-and rewards. Skills trained in StowHammer therefore run here unchanged, as on the real robot.
+hammers: the same cabinets at right angles (each open drawer blocks the other), the same
+StowHammer operators (Pick, Place, Pull, Push; tasks/pddl/stow_object/domain.pddl differs from
+stow_hammer's only in the graspable subtype, which tests/tasks/test_real_variants.py checks), the
+same contract predicates, features and rewards. Skills trained in StowHammer therefore run here
+unchanged, as on the real robot.
 
 Goals: `train` item0 -> cabinet0, item1 -> cabinet1, both closed; `test_swapped` the mapping
 swapped. Resets as in StowHammer (the items take the hammers' sampling region and headings).
