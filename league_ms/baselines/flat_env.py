@@ -4,18 +4,19 @@ LEAGUE's learners see one operator at a time (league_ms.envs.skill_env); the bas
 Sec. IV-C see the whole task:
 
 * observation = the full state: the robot state of the skills (league_ms.envs.skill_env
-  ROBOT_SEGMENTS), every object's features x(o) in `env.objects` order, and the oracle plan's
-  progress through its stages (stage / L). The last value keeps the staged reward Markov: the
-  stage never goes back, so a state seen after a stage was reached (say, a cube parked off the
-  target again) would otherwise carry two different rewards;
+  ROBOT_SEGMENTS), every object's features x(o) in `env.objects` order, each followed by its
+  position relative to the TCP, and the oracle plan's progress through its stages (stage / L).
+  The last value keeps the staged reward Markov: the stage never goes back, so a state seen
+  after a stage was reached (say, a cube parked off the target again) would otherwise carry two
+  different rewards;
 * reward = the staged reward of the oracle plan (`staged_reward`): completed stages plus the
   current stage's R_psi, in [0, L]; or that divided by L (task progress) with "normalized";
 * action = the skills' 5-DoF action box (SkillEnvConfig.action_bound), so the comparison with
   LEAGUE is on the same controller at the same speed limits;
 * an episode terminates when the goal holds and the plan's stages are complete
-  (`task_complete`), and is truncated after `steps_per_stage` env steps
-  per remaining plan stage (the skills' horizon H by default), so a flat policy gets the time
-  budget LEAGUE's skills get for the same plan.
+  (`task_complete`), and is truncated after `steps_per_stage` env steps per remaining plan
+  stage (the skills' horizon H by default), so a flat policy gets the time budget LEAGUE's
+  skills get for the same plan.
 
 `FlatTaskEnv` satisfies the learners' batched-env protocol (league_ms.skills.vec_env) over one
 LeagueTaskEnv of any num_envs: CPU (num_envs=1, in process) or GPU (one batched env). Resets go to
@@ -34,7 +35,7 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
-from league_ms.envs.skill_env import SkillEnvConfig, SkillObservation
+from league_ms.envs.skill_env import REL_TCP, ROBOT_SEGMENTS, SkillEnvConfig, SkillObservation
 from league_ms.league.evaluation import GoalEvaluation
 from league_ms.skills.layout import ObservationLayout
 from league_ms.skills.vec_env import StepResult
@@ -66,22 +67,32 @@ def task_complete(env: LeagueTaskEnv, info: dict[str, torch.Tensor]) -> torch.Te
 
 
 class FlatObservation:
-    """[N, dim] full-state observation of a task env (see the module docstring)."""
+    """[N, dim] full-state observation of a task env (see the module docstring).
+
+    The robot segments and the TCP-relative object positions are the skills' own
+    (league_ms.envs.skill_env ROBOT_SEGMENTS, REL_TCP), so a flat policy is not handicapped
+    against LEAGUE's skills by its input encoding, only by what it has to attend to.
+    """
 
     def __init__(self, env: LeagueTaskEnv) -> None:
         self.env = env
-        # The robot-state part of the skills' observations (same segments, same code).
         self._robot = SkillObservation(env, env.operators[0].name)
-        robot = [(s.name, s.size) for s in self._robot.layout.segments[:4]]
-        objects = [(f"{o.name}.x", env.feature_layout(o).dim) for o in env.objects]
-        self.layout = ObservationLayout.of([*robot, *objects, ("plan.stage_fraction", 1)])
+        segments = list(ROBOT_SEGMENTS)
+        for o in env.objects:
+            segments += [(f"{o.name}.x", env.feature_layout(o).dim), (f"{o.name}.{REL_TCP}", 3)]
+        self.layout = ObservationLayout.of([*segments, ("plan.stage_fraction", 1)])
         self.dim = self.layout.dim
 
     def __call__(self) -> torch.Tensor:
         env = self.env
         feats = env.object_features()
+        robot = self._robot.robot_state()
         stage = env.plan_stage.float() / env.plan_len.clamp(min=1).float()
-        parts = [self._robot.robot_state(), *(feats[o.name] for o in env.objects), stage[:, None]]
+        parts = [robot]
+        for o in env.objects:
+            x = feats[o.name]
+            parts += [x, x[:, :3] - robot[:, :3]]
+        parts.append(stage[:, None])
         return torch.cat(parts, -1)
 
 
