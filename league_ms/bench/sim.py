@@ -44,6 +44,10 @@ class BenchSimConfig:
     tasks: tuple[str, ...] = (
         "StackAtTarget-v0",
         "PegInHole-v0",
+        "StowHammer-v0",
+        "MakeCoffee-v0",
+        "StackThreeAtTarget-v0",
+        "StowObject-v0",
         "StackCube-v1",
         "PegInsertionSide-v1",
     )
