@@ -170,7 +170,7 @@ def plot_curves(
         mean, std = aggregate(runs, grid)
         lo = [m - s for m, s in zip(mean, std, strict=True)]
         hi = [m + s for m, s in zip(mean, std, strict=True)]
-        (line,) = ax.step(grid, mean, where="post", label=f"{label} ({len(runs)} seeds)")
+        (line,) = ax.step(grid, mean, where="post", label=f"{label} (n={len(runs)})")
         ax.fill_between(grid, lo, hi, step="post", alpha=0.18, color=line.get_color())
     ax.set_xlabel(xlabel)
     ax.set_ylabel("task progress (training goal)")

@@ -86,3 +86,22 @@ def test_prepared_run_is_a_train_run_dir_and_refuses_a_changed_config(tmp_path) 
     (changed,) = expand(SweepSpec(methods=("sac",), seeds=(5,)))
     with pytest.raises(SweepError, match=r"config\.yaml differs"):
         prepare_run(changed, tmp_path, BaselinesConfig())
+
+
+def test_cli_configs_parse_as_league_ms_would() -> None:
+    import tyro
+
+    from league_ms.sweep.cli import ReportConfig, SweepConfig
+
+    cfg = tyro.cli(
+        SweepConfig,
+        args=["configs/sweeps/full.yaml", "--backend", "ray", "--address", "auto"],
+    )
+    assert (cfg.spec, cfg.backend, cfg.address, cfg.workers) == (
+        "configs/sweeps/full.yaml",
+        "ray",
+        "auto",
+        None,
+    )
+    rep = tyro.cli(ReportConfig, args=["sweeps/x", "--no-evaluate", "--workers", "0"])
+    assert (rep.sweep_dir, rep.evaluate, rep.workers) == ("sweeps/x", False, 0)
