@@ -18,7 +18,12 @@ import tyro
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "plan": ("league_ms.cli", "PlanConfig", "plan_main", "plan a PDDL problem and print the plan"),
     "tasks": ("league_ms.league.commands", "TasksConfig", "tasks_main", "registered tasks"),
-    "train": ("league_ms.league.commands", "TrainConfig", "train_main", "train skills (LEAGUE)"),
+    "train": (
+        "league_ms.league.commands",
+        "TrainConfig",
+        "train_main",
+        "train skills (LEAGUE or a baseline)",
+    ),
     "eval": ("league_ms.league.commands", "EvalCLIConfig", "eval_main", "evaluate skills per goal"),
     "solve": ("league_ms.league.commands", "SolveConfig", "solve_main", "plan + execute once"),
     "demo": ("league_ms.league.commands", "DemoConfig", "demo_main", "the shipped-skills demo"),
@@ -35,6 +40,12 @@ BENCH: dict[str, tuple[str, str, str, str]] = {
     "sim": ("league_ms.bench.sim", "BenchSimConfig", "main", "env steps/s vs ManiSkill peers"),
     "motion": ("league_ms.bench.motion", "BenchMotionConfig", "main", "OMPL approach motions"),
     "learn": ("league_ms.bench.learn", "BenchLearnConfig", "main", "learner throughput"),
+    "learn-skill": (
+        "league_ms.bench.learn_skill",
+        "BenchLearnSkillConfig",
+        "main",
+        "SAC/PPO time to 50/80 % success on a skill in the simulator",
+    ),
     "perception": (
         "league_ms.bench.perception",
         "BenchPerceptionConfig",
@@ -110,6 +121,12 @@ def _dispatch(table: dict[str, tuple[str, str, str, str]], argv: Sequence[str], 
     name, rest = argv[0], list(argv[1:])
     if table is COMMANDS and name == "bench":
         return _dispatch(BENCH, rest, f"{prog} bench")
+    if (
+        table is BENCH
+        and name == "learn"
+        and any(a.startswith(("--skill", "--task")) for a in rest)
+    ):
+        name = "learn-skill"  # `bench learn --skill Pick --task StackAtTarget`: in the simulator
     if name not in table:
         print(f"{prog}: unknown command {name!r}\n\n{_usage(table, prog)}", file=sys.stderr)
         return 2

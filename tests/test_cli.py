@@ -1,0 +1,56 @@
+"""The `league-ms` dispatcher: every subcommand parses, unknown ones are refused, plan runs."""
+
+from __future__ import annotations
+
+import pytest
+
+from league_ms.cli import BENCH, COMMANDS, main
+
+
+@pytest.mark.parametrize("name", [n for n in COMMANDS if n != "plan"])
+def test_every_command_has_help(name: str, capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        main([name, "--help"])
+    assert e.value.code == 0
+    assert "usage: league-ms " + name in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", list(BENCH))
+def test_every_benchmark_has_help(name: str, capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["bench", name, "--help"])
+    assert e.value.code == 0
+    assert f"usage: league-ms bench {name}" in capsys.readouterr().out
+
+
+def test_bench_learn_with_a_skill_goes_to_the_simulator_benchmark(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["bench", "learn", "--skill", "Pick", "--help"])
+    assert "usage: league-ms bench learn-skill" in capsys.readouterr().out
+
+
+def test_unknown_command_is_refused(capsys) -> None:
+    assert main(["fly"]) == 2
+    assert "unknown command 'fly'" in capsys.readouterr().err
+
+
+def test_plan_prints_the_plan_and_statistics(capsys) -> None:
+    code = main(
+        [
+            "plan",
+            "examples/pddl/stow_hammer/domain.pddl",
+            "examples/pddl/stow_hammer/problem.pddl",
+            "--heuristic",
+            "hadd",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "plan (8 steps)" in out and "1. Pull(cabinet0)" in out and "expanded" in out
+
+
+def test_plan_reports_a_bad_file(tmp_path, capsys) -> None:
+    bad = tmp_path / "d.pddl"
+    bad.write_text("(define (domain x) (:requirements :strips) (:predicates (P ?a - nope)))")
+    assert main(["plan", str(bad), str(bad)]) == 2
+    assert "d.pddl:1:" in capsys.readouterr().err
