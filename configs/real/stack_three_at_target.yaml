@@ -15,15 +15,17 @@ task: StackThreeAtTarget
 
 camera:
   name: scene_cam
-  # A RealSense D435 colour stream at 1280x720 (factory intrinsics are close to these; use your
-  # camera's, e.g. from RealSenseSource.camera_model() or cv2.calibrateCamera).
-  width: 1280
-  height: 720
-  K: [[910.0, 0.0, 639.5],
-      [0.0, 910.0, 359.5],
+  # A RealSense D435 colour stream at 1920x1080 (factory intrinsics are close to these; use your
+  # camera's, e.g. from RealSenseSource.camera_model() or cv2.calibrateCamera). At 1280x720 the
+  # side tags of the bottom cube of a stack are often too small to pass the detector's gates.
+  width: 1920
+  height: 1080
+  K: [[1365.0, 0.0, 959.5],
+      [0.0, 1365.0, 539.5],
       [0.0, 0.0, 1.0]]
-  # Across the table from the robot, 0.5 m up, looking back at the workspace 43 deg down
-  # (from league_ms.perception.calibrate_extrinsic: ExtrinsicCalibration.as_config_pose()).
+  # Across the table from the robot, 0.5 m up, looking back at the workspace 43 deg down. On a
+  # real setup, replace it with your calibration (league_ms.perception.calibrate_extrinsic ->
+  # ExtrinsicCalibration.as_config_pose()).
   T_base_cam:
     p: [1.065, 0.0, 0.50]
     rpy_deg: [-137.0, 0.0, 90.0]
@@ -31,7 +33,7 @@ camera:
 detector:
   family: tag36h11
   tag_source: official
-  quad_decimate: 1.0          # 3 cm tags are 30-45 px at 0.6-0.9 m: decimation would miss some
+  quad_decimate: 1.0          # 2.4 cm side tags are 35-55 px at 0.6-0.9 m; decimation misses some
   quad_sigma: 0.0
   refine_edges: true
   decode_sharpening: 0.25
@@ -43,34 +45,39 @@ detector:
   min_ambiguity_ratio: 3.0
   ambiguity_rotation_deg: 5.0
   refine_corners: true
-  max_blur_cells: 0.7
+  max_blur_cells: 0.6         # tightened from 0.7: under 9 px of motion blur one 2.4 cm side tag
+                              # passed at 0.65 with an 18 mm pose error (30 rendered scenes x 5
+                              # blur levels; every other tag within 1.5 mm; sharp renders <= 0.62)
   min_edge_contrast: 25.0
   corner_offset_px: -0.5
 
-# 4 cm cubes: a 3 cm tag on the top and on each side face (whichever faces the camera after a
-# random yaw; the top tag of a cube under another one is covered, its sides are not).
+# 4 cm cubes: a 3 cm tag on the top and a 2.4 cm one on each side face (whichever faces the
+# camera after a random yaw). The side tags sit 4 mm below the face centre: in a stack, the cube
+# above (turned by another yaw) overhangs the top of the faces below it, and at 45 deg of relative
+# yaw hid the upper rows of centred 3 cm tags from this camera (the bottom cube of 12 rendered
+# towers was lost 6 times with those, once with these).
 objects:
   cube1:
     tags:
       - {id: 0, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
-      - {id: 1, size: 0.030, T_obj_tag: {p: [0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
-      - {id: 2, size: 0.030, T_obj_tag: {p: [0.0, 0.0202, 0.0], rpy_deg: [90.0, 0.0, 180.0]}}
-      - {id: 3, size: 0.030, T_obj_tag: {p: [-0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, -90.0]}}
-      - {id: 4, size: 0.030, T_obj_tag: {p: [0.0, -0.0202, 0.0], rpy_deg: [90.0, 0.0, 0.0]}}
+      - {id: 1, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
+      - {id: 2, size: 0.024, T_obj_tag: {p: [0.0, 0.0202, -0.004], rpy_deg: [90.0, 0.0, 180.0]}}
+      - {id: 3, size: 0.024, T_obj_tag: {p: [-0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, -90.0]}}
+      - {id: 4, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, -0.004], rpy_deg: [90.0, 0.0, 0.0]}}
   cube2:
     tags:
       - {id: 5, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
-      - {id: 6, size: 0.030, T_obj_tag: {p: [0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
-      - {id: 7, size: 0.030, T_obj_tag: {p: [0.0, 0.0202, 0.0], rpy_deg: [90.0, 0.0, 180.0]}}
-      - {id: 8, size: 0.030, T_obj_tag: {p: [-0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, -90.0]}}
-      - {id: 9, size: 0.030, T_obj_tag: {p: [0.0, -0.0202, 0.0], rpy_deg: [90.0, 0.0, 0.0]}}
+      - {id: 6, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
+      - {id: 7, size: 0.024, T_obj_tag: {p: [0.0, 0.0202, -0.004], rpy_deg: [90.0, 0.0, 180.0]}}
+      - {id: 8, size: 0.024, T_obj_tag: {p: [-0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, -90.0]}}
+      - {id: 9, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, -0.004], rpy_deg: [90.0, 0.0, 0.0]}}
   cube3:
     tags:
       - {id: 10, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
-      - {id: 11, size: 0.030, T_obj_tag: {p: [0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
-      - {id: 12, size: 0.030, T_obj_tag: {p: [0.0, 0.0202, 0.0], rpy_deg: [90.0, 0.0, 180.0]}}
-      - {id: 13, size: 0.030, T_obj_tag: {p: [-0.0202, 0.0, 0.0], rpy_deg: [90.0, 0.0, -90.0]}}
-      - {id: 14, size: 0.030, T_obj_tag: {p: [0.0, -0.0202, 0.0], rpy_deg: [90.0, 0.0, 0.0]}}
+      - {id: 11, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
+      - {id: 12, size: 0.024, T_obj_tag: {p: [0.0, 0.0202, -0.004], rpy_deg: [90.0, 0.0, 180.0]}}
+      - {id: 13, size: 0.024, T_obj_tag: {p: [-0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, -90.0]}}
+      - {id: 14, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, -0.004], rpy_deg: [90.0, 0.0, 0.0]}}
   # The target region (6 cm square) is printed on a mat with four 3.5 cm tags around it, 6.5 cm
   # from its centre: outside the footprint of a cube placed on it (a tag under the stack would be
   # covered exactly when the target matters most), and inside the 12 cm the task keeps free.

@@ -17,6 +17,7 @@ task: StowObject
 
 camera:
   name: scene_cam
+  # A RealSense D435 colour stream at 1280x720 (use your camera's intrinsics).
   width: 1280
   height: 720
   K: [[910.0, 0.0, 639.5],
@@ -25,7 +26,8 @@ camera:
   # High at the front-right corner of the table (seen from the robot: 0.87 m ahead, 0.65 m to
   # the right, 0.6 m up), looking down 42 deg at the items and both cabinets. Every tag here lies
   # flat or on an item side (item tops, carcass tops, drawer tabs): the two drawer fronts face
-  # the robot and the side, where one camera could not see both.
+  # the robot and the side, where one camera could not see both. On a real setup, replace the
+  # pose with your calibration (league_ms.perception.calibrate_extrinsic).
   T_base_cam:
     p: [0.865, -0.65, 0.60]
     rpy_deg: [-132.18, 0.0, 25.02]

@@ -268,9 +268,9 @@ def sync(
         row[13 + dof + d.joint_index] = 0.0
     if robot is not None:
         _write_robot(base, state, robot, env_idx)
-    notes = [f"unconfigured tag ids seen: {sorted(estimate.unknown_tag_ids)}"] * bool(
-        estimate.unknown_tag_ids
-    )
+    notes: list[str] = []
+    if estimate.unknown_tag_ids:
+        notes.append(f"unconfigured tag ids seen (ignored): {sorted(estimate.unknown_tag_ids)}")
     for fix in default_fixups(base) if fixups is None else fixups:
         notes += fix(base, state, env_idx, written)
     base.set_state_dict(state)

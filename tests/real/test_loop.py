@@ -43,7 +43,7 @@ def test_dry_run_stack_three_with_the_simulator_as_robot(tmp_path, capsys):
         assert check_trajectory(tr) == ()
         np.testing.assert_allclose(JointTrajectory.from_csv(csv_file).q, tr.q, atol=1e-8)
         image = cv2.imread(str(out / step["image"].split("/")[-1]))
-        assert image.shape == (720, 1280, 3)
+        assert image.shape == (1080, 1920, 3)
     assert (out / report["steps"][-1]["image"].split("/")[-1]).is_file()
     meta = json.loads((out / "meta.json").read_text())
     assert meta["robot"] == "sim" and "cube1 -> actor pose 'cube1'" in meta["bindings"]
@@ -108,7 +108,7 @@ def _no_trajectories(out) -> bool:
 
 
 def test_wrong_size_image_refuses(stack_world, tmp_path):
-    image = np.zeros((360, 640, 3), np.uint8)
+    image = np.zeros((720, 1280, 3), np.uint8)
     report, robot = _loop(stack_world, image, tmp_path)
     assert report.status is LoopStatus.REFUSED and isinstance(report.error, ImageSizeError)
     assert robot.trajectories == [] and _no_trajectories(tmp_path)

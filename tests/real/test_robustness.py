@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from league_ms.perception import ImageSizeError, parse_perception_config
+from league_ms.perception import ImageSizeError, Perceiver, parse_perception_config
+from league_ms.real.bindings import resolve_bindings
 from league_ms.real.errors import MissingTaskObjectError
-from league_ms.real.sim_camera import SimTagSource
 from league_ms.real.sync import sync
 from tests.real.conftest import CONFIGS
 
@@ -65,14 +65,15 @@ def test_one_occluded_tag_is_covered_by_the_others(stack_world, clean):
     assert report.atoms == w.real.env.symbolic_state(0)
 
 
-@pytest.mark.parametrize("length", [3, 4, 9])
+@pytest.mark.parametrize("length", [3, 5, 9, 25])
 def test_motion_blur_never_gives_a_wrong_pose(stack_world, clean, length):
-    """Blur over `length` px (a tag cell is ~4 px here): what is estimated is accurate, what is
-    not is reported as blurred, and then the sync refuses."""
+    """Horizontal blur over `length` px (a tag cell is 4-8 px here): what is estimated is
+    accurate, what is not is reported (blurred past the gate, or not even found), and then the
+    sync refuses."""
     w = stack_world
     image, _ = clean
     kernel = np.zeros((length, length), np.float32)
-    kernel[length // 2, :] = 1.0 / length  # horizontal motion
+    kernel[length // 2, :] = 1.0 / length
     blurred = cv2.filter2D(image, -1, kernel)
     est = w.perceiver.perceive([blurred] * 3)
     w.assert_estimate_accurate(est)  # whatever is estimated is right
@@ -80,37 +81,35 @@ def test_motion_blur_never_gives_a_wrong_pose(stack_world, clean, length):
         assert not est.missing
         return
     assert est.missing
-    if length == 9:
+    if length >= 9:
         assert set(est.missing) == {"cube1", "cube2", "cube3", "target"}
     for miss in est.missing.values():
-        # blurred more than the gate allows: rejected by the blur gate, by name; far more:
-        # libapriltag finds no quad at all
         assert "edges rise over" in miss.message or "not detected" in miss.message, miss.message
-    if length == 4:
-        assert all("edges rise over" in m.message for m in est.missing.values())
+    if length == 5:  # just past the gate: rejected by the blur gate, by name
+        assert any("edges rise over" in m.message for m in est.missing.values())
     with pytest.raises(MissingTaskObjectError):
         sync(w.plan, est, w.bindings, w.real.state())
 
 
-def test_wrong_tag_ids_are_reported_not_used(stack_world):
-    """cube2 wears tags with ids nobody configured: they are seen, reported, and ignored."""
+def test_wrong_tag_ids_are_reported_not_used(stack_world, clean):
+    """cube2 wears tags 5..9 but the config says 100..104 (a mislabelled cube): the seen ids
+    are reported as unconfigured and ignored, cube2 is missing, the sync refuses."""
     w = stack_world
+    image, _ = clean
     data = yaml.safe_load((CONFIGS / "stack_three_at_target.yaml").read_text())
     for k, tag in enumerate(data["objects"]["cube2"]["tags"]):
         tag["id"] = 100 + k
-    mislabelled = parse_perception_config(data, "mislabelled")
-    source = SimTagSource(w.real.env, mislabelled, w.bindings)
-    w.real.env.reset(seed=3)
-    est = w.perceiver.perceive_source(source)
-    assert est.unknown_tag_ids and est.unknown_tag_ids <= set(range(100, 105))
-    assert set(est.missing) == {"cube2"}
+    perceiver = Perceiver(parse_perception_config(data, "mislabelled"))
+    est = perceiver.perceive([image] * 3)
+    assert est.unknown_tag_ids and est.unknown_tag_ids <= set(range(5, 10))
+    assert set(est.missing) == {"cube2"} and "tag 100 not detected" in est.missing["cube2"].message
     w.assert_estimate_accurate(est)
     with pytest.raises(MissingTaskObjectError, match="cube2"):
-        sync(w.plan, est, w.bindings, w.real.state())
+        sync(w.plan, est, resolve_bindings(w.real.env, perceiver.config), w.real.state())
 
 
 def test_wrong_image_size_is_a_typed_error(stack_world, clean):
     image, _ = clean
-    small = cv2.resize(image, (640, 360))
-    with pytest.raises(ImageSizeError, match="image is 640x360 but the camera model is 1280x720"):
+    small = cv2.resize(image, (1280, 720))
+    with pytest.raises(ImageSizeError, match="image is 1280x720 but the camera model is 1920x1080"):
         stack_world.perceiver.perceive([small])
