@@ -58,9 +58,20 @@ class BenchLearnSkillError(ValueError):
 
 
 def default_sac() -> SACConfig:
-    """SAC sized for a 2-core CPU: 2x256 MLPs, a short warm-up, one update per env step."""
+    """SAC sized for a 2-core CPU: 2x256 MLPs, a short warm-up, one update per two env steps.
+
+    The entropy temperature starts at 0.1, not 1: rewards are R_psi - 1 in [-1, 0] per step, and
+    with alpha = 1 the entropy bonus (~5 nats for the 5-D action) swamps them for the first
+    ~10k updates (measured: no learning within 10k env steps with alpha_0 = 1).
+    """
     return SACConfig(
-        hidden=(256, 256), gamma=0.95, batch_size=256, learning_starts=2_000, buffer_size=200_000
+        hidden=(256, 256),
+        gamma=0.95,
+        batch_size=256,
+        learning_starts=2_000,
+        buffer_size=200_000,
+        init_alpha=0.1,
+        updates_per_step=0.5,
     )
 
 
@@ -96,8 +107,9 @@ class BenchLearnSkillConfig:
     """seeds start-state collection, learners and evaluation"""
     out_dir: str = "docs/figures"
     """where learn_<task>_<skill>.png and the .json rows are written"""
-    horizon: int = 40
-    """skill horizon H (policy steps per episode)"""
+    horizon: int = 25
+    """skill horizon H (policy steps per episode; a scripted Pick from the approach pose
+    needs 11-13)"""
     train_states: int = 200
     """start states of the training pool"""
     eval_states: int = 40

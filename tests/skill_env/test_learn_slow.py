@@ -11,7 +11,7 @@ from league_ms.bench.learn_skill import BenchLearnSkillConfig, main
 def test_sac_learns_pick_from_the_approach_pose(tmp_path):
     cfg = BenchLearnSkillConfig(
         algos=("sac",),
-        budget_steps=30_000,
+        budget_steps=40_000,
         workers=2,
         seed=0,
         out_dir=str(tmp_path),
