@@ -433,7 +433,9 @@ def evaluate_run(
         data = load_policy(run, runner.env.device)
         labels = [p.label for p in runner.primitives]
         if list(data["primitives"]) != labels:
-            raise ValueError(
+            from league_ms.baselines.evaluation import EvaluationError
+
+            raise EvaluationError(
                 f"{run.path}: policy was trained on primitives {list(data['primitives'])}, "
                 f"this task has {labels}"
             )
