@@ -194,6 +194,7 @@ class RealLoop:
         bindings: SyncBindings,
         config: RealLoopConfig | None = None,
         on_step: Callable[[StepRecord], None] | None = None,
+        on_sync: Callable[[StepRecord], None] | None = None,
     ) -> None:
         self.env = env.unwrapped
         self.perceiver = perceiver
@@ -203,6 +204,9 @@ class RealLoop:
         self.config = config or RealLoopConfig()
         self.runner = SimSkillRunner(self.env, skills, self.config.execution)
         self.on_step = on_step
+        """Called after every step (progress display)."""
+        self.on_sync = on_sync
+        """Called right after every successful sync, before anything moves (evaluation)."""
 
     # ------------------------------------------------------------------------------ pieces
     def perceive(self) -> tuple[SceneEstimate, Any]:
@@ -261,6 +265,8 @@ class RealLoop:
             self._write_image(rec, image, estimate, [*status, f"REFUSED: {e}"])
             raise
         rec.atoms = rec.sync.atoms
+        if self.on_sync is not None:
+            self.on_sync(rec)
         if previous is not None and previous.run is not None:
             op = previous.run.operator
             lost = previous.run.expected - rec.atoms
