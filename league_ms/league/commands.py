@@ -154,7 +154,9 @@ def train_main(cfg: TrainConfig) -> int:
             else ""
         )
     )
-    print(f"skills: {run.path / 'skills'}; plots: {run.plots_dir}")
+    if (run.path / "skills").is_dir():
+        print(f"skills: {run.path / 'skills'}")
+    print(f"plots: {run.plots_dir}")
     return 0
 
 
@@ -170,14 +172,18 @@ def load_skills(env: Any, source: str, fallback_scripted: bool = False) -> dict[
     if source == "scripted":
         return scripted_skills(env)
     root = Path(source)
-    if (root / "skills").is_dir():
+    full_state = False
+    if (root / "skills").is_dir():  # a run directory: its config says what the skills observe
+        if (root / "config.yaml").is_file():
+            full_state = load_config(root / "config.yaml", LeagueConfig).curriculum.full_state
         root = root / "skills"
     library = SkillLibrary(root)
     skills: dict[str, Any] = {}
     for op in env.operators:
         if op.name in library:
-            layout = SkillObservation(env, op.name).layout
-            skills[op.name] = LearnedSkill(op.name, library.load(op, layout, env.device).learner)
+            layout = SkillObservation(env, op.name, full_state).layout
+            learner = library.load(op, layout, env.device).learner
+            skills[op.name] = LearnedSkill(op.name, learner, full_state)
         elif fallback_scripted:
             skills[op.name] = ScriptedSkill(op.name)
     missing = [op.name for op in env.operators if op.name not in skills]
