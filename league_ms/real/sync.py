@@ -3,7 +3,10 @@
 Before each skill the real loop makes the simulator look like the world (paper Sec. IV-E):
 
 1. refuse, with `MissingTaskObjectError`, when any configured object or drawer has no estimate
-   (an occluded tag is the paper's failure mode; a guessed pose would send the arm into it);
+   (an occluded tag is the paper's failure mode; a guessed pose would send the arm into it).
+   The one exception is not a guess: an object the simulator has inside a drawer that is inside
+   its carcass (stowed, drawer closed) cannot be seen by any camera; it keeps its simulated
+   pose and moves with the re-synced drawer (`SyncConfig.keep_enclosed`, `SyncReport.hidden`);
 2. write the estimated poses (robot base frame, mapped through the env's T_world_base), drawer
    joint positions and the robot's arm and finger joints into the env's state dict, with zero
    velocities and rigid objects lifted by `drop_height` so a slightly low estimate does not
@@ -23,7 +26,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -63,6 +66,12 @@ class SyncConfig:
     """Largest accepted drawer joint change (m) while settling."""
     strict: bool = True
     """Raise `SyncResidualError` when a residual exceeds its limit (else only report it)."""
+    keep_enclosed: bool = True
+    """An object perception cannot see may keep its simulated pose when that pose lies inside a
+    synced drawer that is inside its carcass (stowed in a closed cabinet: no camera sees it
+    there). It is carried along with the drawer; any other unseen object refuses the sync."""
+    enclosure_margin: float = 0.01
+    """Slack (m) of the inside-the-drawer and inside-the-carcass box tests."""
 
     def __post_init__(self) -> None:
         if self.settle_steps < 1:
@@ -119,6 +128,8 @@ class SyncReport:
     notes: tuple[str, ...] = ()
     """Fix-ups applied to non-perceived task state, unknown tags seen, ..."""
     settle_steps: int = 0
+    hidden: Mapping[str, str] = field(default_factory=dict)
+    """Unseen objects kept at their simulated pose inside a closed drawer: name -> drawer."""
 
     @property
     def max_translation(self) -> float:
@@ -134,6 +145,10 @@ class SyncReport:
         lines += [
             f"{d.name}: joint {d.estimate:.4f} m -> {d.settled:.4f} m"
             for d in self.drawers.values()
+        ]
+        lines += [
+            f"{name}: not seen, kept its simulated pose inside {drawer} (closed)"
+            for name, drawer in self.hidden.items()
         ]
         return lines + [f"note: {n}" for n in self.notes]
 
@@ -230,6 +245,46 @@ def _settle(env: Any, steps: int, gripper: float | None, env_idx: int) -> None:
         base.step(action)
 
 
+def _local_aabb(component: Any) -> tuple[F64, F64] | None:
+    """Axis-aligned box (in the body frame) around every box collision shape of a body."""
+    corners = []
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    for shape in component.get_collision_shapes():
+        half = getattr(shape, "half_size", None)
+        if half is None:
+            continue
+        T = shape.local_pose.to_transformation_matrix()
+        corners.append((signs * np.asarray(half)) @ T[:3, :3].T + T[:3, 3])
+    if not corners:
+        return None
+    pts = np.concatenate(corners)
+    return pts.min(0), pts.max(0)
+
+
+def _inside(link: Any, p_world: F64, env_idx: int, margin: float) -> bool:
+    box = _local_aabb(link._objs[env_idx])
+    if box is None:
+        return False
+    T = matrix_of(link.pose.raw_pose[env_idx])
+    p = T[:3, :3].T @ (p_world - T[:3, 3])
+    return bool(np.all(p >= box[0] - margin) and np.all(p <= box[1] + margin))
+
+
+def enclosing_drawer(
+    env: Any, bindings: SyncBindings, actor: str, env_idx: int = 0, margin: float = 0.01
+) -> tuple[Any, Any] | None:
+    """(drawer binding, drawer link) whose drawer AND carcass boxes contain the actor's
+    simulated position: the object is stowed in a closed drawer. None otherwise."""
+    scene = env.unwrapped.scene
+    p = matrix_of(scene.actors[actor].pose.raw_pose[env_idx])[:3, 3]
+    for d in bindings.drawers:
+        joint = scene.articulations[d.entity].get_active_joints()[d.joint_index]
+        drawer, carcass = joint.child_link, joint.parent_link
+        if _inside(drawer, p, env_idx, margin) and _inside(carcass, p, env_idx, margin):
+            return d, drawer
+    return None
+
+
 def sync(
     env: Any,
     estimate: SceneEstimate,
@@ -242,14 +297,26 @@ def sync(
     """Write `estimate` (and `robot`'s joints) into env `env_idx`, settle, re-parse; see module."""
     cfg = config or SyncConfig()
     base = env.unwrapped
+    hidden: dict[str, tuple[Any, Any, F64]] = {}  # name -> (drawer binding, link, T_link_obj)
+    if cfg.keep_enclosed:
+        for b in bindings.objects:
+            if b.kind is not BindingKind.ACTOR or b.name not in estimate.missing:
+                continue
+            found = enclosing_drawer(base, bindings, b.entity, env_idx, cfg.enclosure_margin)
+            if found is not None and found[0].name in estimate.drawers:
+                T_link = matrix_of(found[1].pose.raw_pose[env_idx])
+                T_obj = matrix_of(base.scene.actors[b.entity].pose.raw_pose[env_idx])
+                hidden[b.name] = (*found, np.linalg.inv(T_link) @ T_obj)
     try:
-        estimate.require(bindings.names)
+        estimate.require([n for n in bindings.names if n not in hidden])
     except MissingObjectError as e:
         raise MissingTaskObjectError(e.reasons) from e
     T_wb = world_from_base(base, env_idx)
     state = copy.deepcopy(base.get_state_dict())
     written: dict[str, F64] = {}
     for b in bindings.objects:
+        if b.name in hidden:
+            continue
         T = T_wb @ estimate.objects[b.name].T_base_obj
         written[b.name] = T
         if b.kind is BindingKind.TASK_POSITION:
@@ -274,6 +341,15 @@ def sync(
     for fix in default_fixups(base) if fixups is None else fixups:
         notes += fix(base, state, env_idx, written)
     base.set_state_dict(state)
+    if hidden:  # carry stowed objects along with their (re-synced) drawers
+        state = copy.deepcopy(base.get_state_dict())
+        for b in bindings.objects:
+            if b.name in hidden:
+                _, link, T_link_obj = hidden[b.name]
+                T = matrix_of(link.pose.raw_pose[env_idx]) @ T_link_obj
+                state["actors"][b.entity][env_idx, :7] = _raw(T)
+                state["actors"][b.entity][env_idx, 7:13] = 0.0
+        base.set_state_dict(state)
     resync_controller_targets(base)
     gripper = None if robot is None else _gripper_action(base, robot.gripper_command)
     _settle(base, cfg.settle_steps, gripper, env_idx)
@@ -281,6 +357,8 @@ def sync(
     objects: dict[str, ObjectResidual] = {}
     exceeded: list[str] = []
     for b in bindings.objects:
+        if b.name in hidden:
+            continue
         settled = _entity_pose(base, b.kind, b.entity, env_idx)
         dt, dr = pose_distance(written[b.name], settled)
         pos_only = b.kind is BindingKind.TASK_POSITION
@@ -316,6 +394,7 @@ def sync(
         tuple(exceeded),
         tuple(notes),
         cfg.settle_steps,
+        {name: h[0].name for name, h in hidden.items()},
     )
     if exceeded and cfg.strict:
         raise SyncResidualError("sync refused: " + "; ".join(exceeded), report)

@@ -193,3 +193,18 @@ def test_dry_run_stack_three_more_seeds(tmp_path, seed):
     report = json.loads((tmp_path / "report.json").read_text())
     assert rc == 0, report
     assert all(s["confirmed"] for s in report["steps"][:-1])
+
+
+@pytest.mark.slow
+def test_dry_run_stow_object_with_the_simulator_as_robot(tmp_path):
+    """All eight skills; the stowed items vanish into closed drawers and are kept there."""
+    cfg = RealConfig("StowObject", seed=0, dry_run=True, out=str(tmp_path), horizon=100)
+    assert real_main(cfg) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert len(report["executed_skills"]) == 8
+    assert all(s["confirmed"] for s in report["steps"][:-1])
+    last = report["steps"][-1]
+    assert {"InCabinet(item0, cabinet0)", "InCabinet(item1, cabinet1)", "AllClosed()"} <= set(
+        last["atoms"]
+    )
+    assert any("item1: not seen, kept its simulated pose" in line for line in last["sync"])

@@ -5,6 +5,7 @@ camera of configs/real/<task>.yaml) -> detect -> sync into a second env: objects
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -13,7 +14,7 @@ import torch
 
 from league_ms.perception import parse_perception_config
 from league_ms.perception.config import ConfigError, load_perception_config
-from league_ms.perception.geometry import pose_distance
+from league_ms.perception.geometry import pose_distance, pq_from_pose
 from league_ms.real.bindings import BindingKind, resolve_bindings
 from league_ms.real.errors import BindingError, MissingTaskObjectError, SyncResidualError
 from league_ms.real.sync import SyncConfig, matrix_of, sync
@@ -117,6 +118,62 @@ def test_stow_object_scene_syncs(stow_world, scene):
         assert {"AllClosed()", "Closed(cabinet0)", "Closed(cabinet1)"} <= atoms
     else:
         assert {"Open(cabinet1)", "InCabinet(item0, cabinet1)", "Closed(cabinet0)"} <= atoms
+
+
+def _slide_drawer(env, cabinet: str, q: float, carry: str) -> None:
+    """Move `cabinet`'s drawer to extension q, carrying the actor `carry` along with it."""
+    art = env.scene.articulations[cabinet]
+    link = art.get_active_joints()[0].child_link
+    before = matrix_of(link.pose.raw_pose[0])
+    obj = matrix_of(env.scene.actors[carry].pose.raw_pose[0])
+    state = copy.deepcopy(env.get_state_dict())
+    state["articulations"][cabinet][0, 13] = q
+    env.set_state_dict(state)
+    T = matrix_of(link.pose.raw_pose[0]) @ np.linalg.inv(before) @ obj
+    state = copy.deepcopy(env.get_state_dict())
+    state["actors"][carry][0, :7] = torch.tensor(np.r_[pq_from_pose(T)[0], pq_from_pose(T)[1]])
+    state["actors"][carry][0, 7:] = 0.0
+    env.set_state_dict(state)
+
+
+def test_item_in_a_closed_drawer_keeps_its_simulated_pose(stow_world):
+    """Stowed and closed, item0 cannot be seen: the sync keeps it where the simulator put it,
+    inside the drawer, but only if the simulator has it there; otherwise it refuses."""
+    w = stow_world
+    env = w.real.env
+    env.reset(seed=5)
+    w.hold(2)
+    w.write_state(lambda s: s["articulations"]["cabinet1"][0].__setitem__(13, 0.13))
+    base_p = env.agent.robot.pose.raw_pose[0, :3].numpy()  # the Panda base is not rotated
+    tray = env.step_state().extra["tray"][0, 1].numpy() + base_p
+
+    def put(state):
+        state["actors"]["item0"][0, :3] = torch.tensor([tray[0], tray[1], tray[2] + 0.016])
+        state["actors"]["item0"][0, 3:7] = state["articulations"]["cabinet1"][0, 3:7]
+
+    w.write_state(put)
+    sync(w.plan, w.perceiver.perceive_source(w.source), w.bindings, w.real.state())
+    _slide_drawer(env, "cabinet1", 0.0, "item0")  # the real drawer closes with item0 in it
+    w.hold(4)
+    assert {"Closed(cabinet1)", "InCabinet(item0, cabinet1)"} <= {
+        str(a) for a in env.symbolic_state(0)
+    }
+    estimate = w.perceiver.perceive_source(w.source)
+    assert set(estimate.missing) == {"item0"}
+    # the simulator still has item0 in the OPEN drawer (outside the carcass): no guessing
+    with pytest.raises(MissingTaskObjectError, match="item0"):
+        sync(w.plan, estimate, w.bindings, w.real.state())
+    _slide_drawer(w.plan, "cabinet1", 0.0, "item0")  # as the simulated Push would have
+    report = sync(w.plan, estimate, w.bindings, w.real.state())
+    assert report.hidden == {"item0": "cabinet1_drawer"} and "item0" not in report.objects
+    assert report.atoms == env.symbolic_state(0)
+    dt, _ = pose_distance(
+        matrix_of(w.plan.scene.actors["item0"].pose.raw_pose[0]), w.true_world_pose("item0")
+    )
+    assert dt < POS_TOL
+    strict = SyncConfig(keep_enclosed=False)
+    with pytest.raises(MissingTaskObjectError, match="item0"):
+        sync(w.plan, estimate, w.bindings, w.real.state(), strict)
 
 
 # ---------------------------------------------------------------------------- refusals
