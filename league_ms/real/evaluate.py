@@ -26,11 +26,19 @@ class EvaluateConfig:
     """Run the sim-as-robot dry run over seeds and compare syncs with the true poses."""
 
     task: Annotated[str, tyro.conf.Positional] = "StackThreeAtTarget"
+    """task name (its configs/real/<task>.yaml is used)"""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    """seeds of the simulated real scene, one run each"""
     skills: str = "scripted"
+    """a skill library / run directory, or 'scripted'"""
     max_steps: int = 20
+    """skills executed at most per run"""
+    horizon: int | None = None
+    """skill horizon H (default: the task's league config)"""
     time_scale: float = 2.0
+    """execute trajectories this many times slower than simulated"""
     supersample: int = 2
+    """render supersampling of the simulated camera"""
 
 
 @dataclass
@@ -65,6 +73,7 @@ def run_seed(cfg: EvaluateConfig, seed: int) -> SeedResult:
         seed=seed,
         dry_run=True,
         max_steps=cfg.max_steps,
+        horizon=cfg.horizon,
         time_scale=cfg.time_scale,
         supersample=cfg.supersample,
     )
