@@ -88,6 +88,8 @@ def run_seed(cfg: EvaluateConfig, seed: int) -> SeedResult:
         for b in session.bindings.objects:
             if b.kind not in (BindingKind.ACTOR, BindingKind.ARTICULATION_ROOT):
                 continue  # task-state positions have no orientation to compare
+            if b.name not in rec.sync.objects:
+                continue  # stowed in a closed drawer: kept at its simulated pose, not estimated
             dt, dr = pose_distance(rec.sync.objects[b.name].estimate, _true_pose(env, b))
             errs_mm.append(1000 * dt)
             errs_deg.append(dr)
