@@ -60,9 +60,9 @@ class BenchLearnSkillError(ValueError):
 def default_sac() -> SACConfig:
     """SAC sized for a 2-core CPU: 2x256 MLPs, a short warm-up, one update per two env steps.
 
-    The entropy temperature starts at 0.1, not 1: rewards are R_psi - 1 in [-1, 0] per step, and
-    with alpha = 1 the entropy bonus (~5 nats for the 5-D action) swamps them for the first
-    ~10k updates (measured: no learning within 10k env steps with alpha_0 = 1).
+    The entropy temperature starts at 0.1, not 1: rewards are R_psi - 1 in [-1, 0] per step,
+    and with alpha = 1 the entropy bonus of the 5-D action swamps them until autotuning has
+    brought alpha down, which takes thousands of updates at lr 3e-4.
     """
     return SACConfig(
         hidden=(256, 256),
@@ -281,6 +281,26 @@ def _final_progress(env_steps: int) -> TrainProgress:
     return TrainProgress("", env_steps, 0, 0, nan, nan, 0.0, 0.0, 0.0)
 
 
+def replot(record_path: str | Path, png_path: str | Path | None = None) -> Path:
+    """Redraw the learning-curve PNG from the .json record a run wrote (no training)."""
+    record_path = Path(record_path)
+    record = json.loads(record_path.read_text())
+    results = [
+        AlgoResult(algo, [EvalPoint(**p) for p in curve], 0, 0.0, 0.0, 0)
+        for algo, curve in record["curves"].items()
+    ]
+    cfg = record["config"]
+    png = Path(png_path) if png_path is not None else record_path.with_suffix(".png")
+    return plot_curves(results, png, _title(cfg))
+
+
+def _title(cfg: dict[str, Any]) -> str:
+    return (
+        f"bench learn: {cfg['skill']} in {cfg['task']} from the approach pose\n"
+        f"{cfg['workers']} CPU workers, budget {cfg['budget_steps']} env steps, seed {cfg['seed']}"
+    )
+
+
 def plot_curves(results: list[AlgoResult], path: Path, title: str) -> Path:
     import matplotlib
 
@@ -339,10 +359,9 @@ def main(cfg: BenchLearnSkillConfig) -> list[dict[str, Any]]:
     finally:
         env.close()
     rows = [r.row() for r in results]
-    table = Table(
-        title=f"bench learn: {cfg.skill} in {cfg.task} from the approach pose, {cfg.workers} CPU "
-        f"workers, budget {cfg.budget_steps} env steps, seed {cfg.seed}"
-    )
+    config = {k: (v.value if hasattr(v, "value") else v) for k, v in asdict(cfg).items()}
+    title = _title(config)
+    table = Table(title=title.replace("\n", ", "))
     for header in ("algo", "steps to 50%", "time to 50%", "steps to 80%", "time to 80%"):
         table.add_column(header)
     for header in ("final", "best", "env steps", "train s", "steps/s", "updates/s"):
@@ -364,9 +383,9 @@ def main(cfg: BenchLearnSkillConfig) -> list[dict[str, Any]]:
     console.print(table)
     out = Path(cfg.out_dir)
     stem = f"learn_{cfg.task}_{cfg.skill}"
-    png = plot_curves(results, out / f"{stem}.png", table.title or stem)
+    png = plot_curves(results, out / f"{stem}.png", title)
     record = {
-        "config": {k: (v.value if hasattr(v, "value") else v) for k, v in asdict(cfg).items()},
+        "config": config,
         "rows": rows,
         "curves": {r.algo: [asdict(p) for p in r.curve] for r in results},
     }
