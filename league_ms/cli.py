@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "eval": ("league_ms.league.commands", "EvalCLIConfig", "eval_main", "evaluate skills per goal"),
     "solve": ("league_ms.league.commands", "SolveConfig", "solve_main", "plan + execute once"),
     "demo": ("league_ms.league.commands", "DemoConfig", "demo_main", "the shipped-skills demo"),
+    "real": ("league_ms.real.cli", "RealConfig", "real_main", "real-robot loop (or --dry-run)"),
     "sweep": ("league_ms.sweep.cli", "SweepConfig", "sweep_main", "tasks x methods x seeds"),
     "report": ("league_ms.sweep.cli", "ReportConfig", "report_main", "paper figures from a sweep"),
 }
