@@ -17,13 +17,12 @@ import statistics
 import time
 from collections import Counter
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rich.console import Console
 from rich.progress import Progress
-from rich.table import Table
+
+from league_ms.bench.tables import report_table
 
 DEFAULT_TARGETS: dict[str, tuple[str, ...]] = {
     "StackAtTarget-v0": ("cube1", "cube2", "target", "table"),
@@ -180,20 +179,6 @@ def bench_task(task: str, cfg: BenchMotionConfig, progress: Progress | None = No
     }
 
 
-def _cell(value: object) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.1f}"
-    return str(value)
-
-
-def markdown_table(rows: list[dict]) -> str:
-    lines = ["| " + " | ".join(COLUMNS.values()) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(_cell(r[c]) for c in COLUMNS) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
 def main(cfg: BenchMotionConfig) -> list[dict]:
     """Run the benchmark; print a table, optionally write it as markdown, return the rows."""
     if cfg.scenes < 1:
@@ -204,22 +189,17 @@ def main(cfg: BenchMotionConfig) -> list[dict]:
     t0 = time.perf_counter()
     with Progress(transient=True) as progress:
         rows = [bench_task(task, cfg, progress) for task in cfg.tasks]
-    table = Table(
-        title=f"bench motion: {cfg.scenes} scenes per task, {cfg.planner}, time limit "
+    report_table(
+        rows,
+        COLUMNS,
+        f"bench motion: {cfg.scenes} scenes per task, {cfg.planner}, time limit "
         f"{cfg.time_limit:g} s, seed {cfg.seed}, execute={cfg.execute} "
-        f"({time.perf_counter() - t0:.0f} s)"
+        f"({time.perf_counter() - t0:.0f} s)",
+        left=("task", "failures"),
+        min_width=190,
+        digits=1,
+        out=cfg.out,
     )
-    for key, header in COLUMNS.items():
-        table.add_column(header, justify="left" if key in ("task", "failures") else "right")
-    for r in rows:
-        table.add_row(*(_cell(r[c]) for c in COLUMNS))
-    console = Console()
-    console.width = max(console.width, 190)
-    console.print(table)
-    if cfg.out is not None:
-        out = Path(cfg.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(markdown_table(rows))
     return rows
 
 

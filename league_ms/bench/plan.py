@@ -16,10 +16,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rich.console import Console
 from rich.progress import Progress
-from rich.table import Table
 
+from league_ms.bench.tables import report_table
 from league_ms.symbolic.pddl import Domain, Problem, read_domain
 from league_ms.symbolic.search import PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundAtom, Object
@@ -118,20 +117,6 @@ def _measure(problem: Problem, domain: Domain, search: str, heuristic: str, cfg:
     }
 
 
-def _cell(value: object) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.2f}"
-    return str(value)
-
-
-def markdown_table(rows: list[dict]) -> str:
-    lines = ["| " + " | ".join(COLUMNS.values()) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(_cell(r[c]) for c in COLUMNS) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
 def main(cfg: BenchPlanConfig) -> list[dict]:
     """Run the benchmark; print a table, optionally write it as markdown, return the rows."""
     if cfg.repeats < 1:
@@ -160,22 +145,16 @@ def main(cfg: BenchPlanConfig) -> list[dict]:
             rows.append(row)
             progress.advance(bar)
 
-    table = Table(
-        title=f"bench plan: StowHammer, n hammers + n cabinets (seed {cfg.seed}, "
-        f"median of {cfg.repeats}, time limit {cfg.time_limit:g} s)"
+    report_table(
+        rows,
+        COLUMNS,
+        f"bench plan: StowHammer, n hammers + n cabinets (seed {cfg.seed}, "
+        f"median of {cfg.repeats}, time limit {cfg.time_limit:g} s)",
+        left=("planner", "status"),
+        min_width=112,
+        digits=2,
+        out=cfg.out,
     )
-    for key, header in COLUMNS.items():
-        table.add_column(header, justify="left" if key in ("planner", "status") else "right")
-    for r in rows:
-        table.add_row(*(_cell(r[c]) for c in COLUMNS))
-    # Wide enough for all columns even where stdout is not a terminal (rich then assumes 80).
-    console = Console()
-    console.width = max(console.width, 112)
-    console.print(table)
-    if cfg.out is not None:
-        out = Path(cfg.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(markdown_table(rows))
     return rows
 
 
