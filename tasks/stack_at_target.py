@@ -91,15 +91,26 @@ class StackAtTargetEnv(LeagueTaskEnv):
         "table": FeatureLayout(),
     }
     config: StackAtTargetConfig
+    CUBES: ClassVar[tuple[str, ...]] = ("cube1", "cube2")
+    """Cube objects (names in the PDDL problems), bottom of the training stack first."""
+    CUBE_COLORS: ClassVar[tuple[tuple[float, ...], ...]] = ((1, 0, 0, 1), (0, 0.3, 1, 1))
 
     # ----------------------------------------------------------------------------------------
     # Scene
 
     def _load_task_scene(self, options: dict) -> None:
         h = self.config.cube_half_size
-        self.cubes = [
-            build_box_actor(self.scene, name, [h] * 3, color, sapien.Pose(p=[0.0, y, h]), "dynamic")
-            for name, color, y in (("cube1", [1, 0, 0, 1], -0.1), ("cube2", [0, 0.3, 1, 1], 0.1))
+        n_cubes = len(self.CUBES)
+        self.cubes = [  # in a row along y at load; resets place them
+            build_box_actor(
+                self.scene,
+                name,
+                [h] * 3,
+                color,
+                sapien.Pose(p=[0.0, -0.1 + 0.2 * k / (n_cubes - 1), h]),
+                "dynamic",
+            )
+            for k, (name, color) in enumerate(zip(self.CUBES, self.CUBE_COLORS, strict=True))
         ]
         t = self.config.target_half_size
         self.target_marker = build_marker(
@@ -113,9 +124,9 @@ class StackAtTargetEnv(LeagueTaskEnv):
         n, dev = self.num_envs, self.device
         self.target_pos = torch.zeros((n, 3), device=dev)
         self.spot_pos = torch.zeros((n, 3), device=dev)
-        self._cube_cols = [self.object_index["cube1"], self.object_index["cube2"]]
+        self._cube_cols = [self.object_index[c] for c in self.CUBES]
         self._cube_ids = torch.tensor(self._cube_cols, device=dev)
-        self._two = torch.arange(2, device=dev)
+        self._two = torch.arange(n_cubes, device=dev)
         self._target_id = self.object_index["target"]
         self._table_id = self.object_index["table"]
         kinds = torch.zeros(len(self.objects), dtype=torch.long)  # 0 cube, 1 target, 2 table

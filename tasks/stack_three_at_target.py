@@ -17,21 +17,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import sapien
 import torch
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Pose
 
-from league_ms.envs.building import build_box_actor, build_marker
 from league_ms.envs.geometry import yaw_quat
-from league_ms.envs.grasp import GraspDetector
 from league_ms.envs.sampling import sample_xy
 from tasks.stack_at_target import StackAtTargetConfig, StackAtTargetEnv
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stack_three_at_target"
 
 CUBES = ("cube1", "cube2", "cube3")
-COLORS = ([1, 0, 0, 1], [0, 0.3, 1, 1], [1, 0.85, 0, 1])
+COLORS = ((1, 0, 0, 1), (0, 0.3, 1, 1), (1, 0.85, 0, 1))
 
 
 @dataclass
@@ -57,36 +54,8 @@ class StackThreeAtTargetEnv(StackAtTargetEnv):
     PDDL_DIR = PDDL_DIR
     CONFIG_CLASS = StackThreeAtTargetConfig
     config: StackThreeAtTargetConfig
-
-    def _load_task_scene(self, options: dict) -> None:
-        h = self.config.cube_half_size
-        self.cubes = [
-            build_box_actor(
-                self.scene, name, [h] * 3, color, sapien.Pose(p=[0.0, 0.1 * k - 0.1, h])
-            )
-            for k, (name, color) in enumerate(zip(CUBES, COLORS, strict=True))
-        ]
-        t = self.config.target_half_size
-        self.target_marker = build_marker(
-            self.scene,
-            "target_marker",
-            [t, t, 0.001],
-            [0.1, 0.8, 0.1, 1],
-            sapien.Pose(p=[0, 0, 0.001]),
-        )
-        self._grasp = GraspDetector(self.agent, self.cubes)
-        n, dev = self.num_envs, self.device
-        self.target_pos = torch.zeros((n, 3), device=dev)
-        self.spot_pos = torch.zeros((n, 3), device=dev)
-        # the bookkeeping StackAtTargetEnv's relations and rewards read, for three cubes
-        self._cube_cols = [self.object_index[c] for c in CUBES]
-        self._cube_ids = torch.tensor(self._cube_cols, device=dev)
-        self._two = torch.arange(len(CUBES), device=dev)
-        self._target_id = self.object_index["target"]
-        self._table_id = self.object_index["table"]
-        kinds = torch.zeros(len(self.objects), dtype=torch.long)  # 0 cube, 1 target, 2 table
-        kinds[self._target_id], kinds[self._table_id] = 1, 2
-        self._kind = kinds.to(dev)
+    CUBES = CUBES
+    CUBE_COLORS = COLORS
 
     def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
         cfg = self.config
