@@ -32,6 +32,7 @@ import torch
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.skill_env import ScriptedApproach, gripper_hold_action
+from league_ms.envs.start_pool import _tree_map
 from league_ms.league.skills import SkillPolicy
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundOperator
@@ -202,7 +203,7 @@ def try_solve_task(
                 op_ids[i] = base.ground_operator_index[plans[i][stage[i]]]
             snapshot = base.get_state_dict(idx)
             for k, i in enumerate(idx.tolist()):
-                start_states[i] = _row(snapshot, k)
+                start_states[i] = _tree_map(snapshot, lambda t, k=k: t[k : k + 1].cpu().clone())
             start_atoms[idx] = base.current_atoms()[idx]
             approaches(base, op_ids, starting)
             lifted = base._op_lifted[op_ids]
@@ -280,9 +281,3 @@ def _expected_holds(
     index = env.atom_index
     expected = index.row_to_atoms(before.cpu())
     return op.apply(expected) <= index.row_to_atoms(now.cpu())
-
-
-def _row(tree: Any, k: int) -> Any:
-    if isinstance(tree, dict):
-        return {key: _row(v, k) for key, v in tree.items()}
-    return tree[k : k + 1].detach().cpu().clone()
