@@ -30,6 +30,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "real": ("league_ms.real.cli", "RealConfig", "real_main", "real-robot loop (or --dry-run)"),
     "sweep": ("league_ms.sweep.cli", "SweepConfig", "sweep_main", "tasks x methods x seeds"),
     "report": ("league_ms.sweep.cli", "ReportConfig", "report_main", "paper figures from a sweep"),
+    "tensorboard": (
+        "league_ms.league.tensorboard",
+        "TensorBoardConfig",
+        "tensorboard_main",
+        "export runs' metrics to TensorBoard",
+    ),
 }
 BENCH: dict[str, tuple[str, str, str, str]] = {
     "plan": (
