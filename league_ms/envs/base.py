@@ -461,6 +461,11 @@ class LeagueTaskEnv(BaseEnv):
         if self._five_dof and action is not None and not isinstance(action, dict):
             a = torch.as_tensor(action, dtype=torch.float32, device=self.device)
             action = control.five_dof_to_ee_delta_pose(a)
+            arm = self.agent.controller.controllers["arm"]
+            if getattr(arm, "_target_pose", None) is not None:
+                action = control.limit_target_lead(
+                    action, arm._target_pose.p, arm.ee_pose_at_base.p
+                )
         return super()._step_action(action)
 
     # ----------------------------------------------------------------------------------------

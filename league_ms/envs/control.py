@@ -71,3 +71,34 @@ def five_dof_to_ee_delta_pose(action: torch.Tensor) -> torch.Tensor:
     out[:, 5] = YAW_SIGN * a[:, 3]
     out[:, 6] = a[:, 4]
     return out
+
+
+MAX_TARGET_LEAD = 0.15
+"""Metres the controller's target TCP position may lead the actual TCP (see `limit_target_lead`)."""
+
+
+def limit_target_lead(
+    ee_action: torch.Tensor,
+    target_pos: torch.Tensor,
+    tcp_pos: torch.Tensor,
+    max_lead: float = MAX_TARGET_LEAD,
+) -> torch.Tensor:
+    """Shorten the translation of [N, 7] `pd_ee_target_delta_pose` actions so that the new
+    target position stays within `max_lead` (m, Euclidean) of the TCP (both [N, 3], base frame).
+
+    Why: the target variant integrates deltas on the previous *target*, and when the arm cannot
+    follow (IK fails at the edge of the workspace, or the hand is blocked) the target keeps
+    moving: a policy pushing one way for a few steps leaves it metres away, the arm freezes
+    where IK last succeeded, and undoing it takes as many steps again (measured: 2.8 m ahead
+    after 40 steps of a learned Place). A free arm lags its target by a few cm, so the limit
+    only acts on a target that has already left the arm behind; it pulls such a target back
+    toward the TCP by at most one step's translation (the action stays in [-1, 1]).
+    """
+    new_target = target_pos + ee_action[:, :3] * POS_SCALE
+    lead = new_target - tcp_pos
+    norm = torch.linalg.norm(lead, dim=-1, keepdim=True)
+    scale = torch.where(norm > max_lead, max_lead / norm.clamp_min(1e-9), torch.ones_like(norm))
+    limited = tcp_pos + lead * scale
+    out = ee_action.clone()
+    out[:, :3] = ((limited - target_pos) / POS_SCALE).clamp(-1.0, 1.0)
+    return out

@@ -87,7 +87,11 @@ def init_learners(
             state.learners[op.name] = library.load(op, extract.layout, env.device).learner
         else:
             sac_cfg = replace(cfg.sac, seed=cfg.sac.seed + cfg.seed * 1000 + len(extracts))
-            state.learners[op.name] = SAC(extract.dim, control.ACTION_DIM, sac_cfg, env.device)
+            # the policy acts inside the SkillEnv's action bounds, as every skill learner does
+            high = torch.tensor(_skill_env_config(cfg, op.name).action_bound)
+            state.learners[op.name] = SAC(
+                extract.dim, control.ACTION_DIM, sac_cfg, env.device, -high, high
+            )
     return extracts
 
 

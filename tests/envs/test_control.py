@@ -81,6 +81,35 @@ def test_translation_channels_move_point_one_metre_per_unit(env) -> None:
     torch.testing.assert_close(moved, expected, atol=4e-3, rtol=0)
 
 
+def test_target_lead_limit_leaves_a_following_target_alone_and_caps_a_runaway() -> None:
+    act = torch.zeros((3, 7))
+    act[:, 0] = 1.0  # +0.1 m along x
+    tcp = torch.zeros((3, 3))
+    target = torch.tensor([[0.02, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.2, 0.0]])
+    out = control.limit_target_lead(act, target, tcp)
+    torch.testing.assert_close(out[0], act[0])  # new target 12 cm ahead: untouched
+    new_target = target + out[:, :3] * control.POS_SCALE
+    lead = torch.linalg.norm(new_target - tcp, dim=-1)
+    # 40 cm ahead: pulled back by one full step (to 20 cm; the cap is approached, not jumped to)
+    assert float(lead[1]) == pytest.approx(0.2, abs=1e-6)
+    assert float(lead[2]) == pytest.approx(control.MAX_TARGET_LEAD, abs=1e-6)
+    assert bool((out.abs() <= 1.0).all()) and torch.equal(out[:, 3:], act[:, 3:])
+
+
+def test_pushing_into_the_table_does_not_run_the_target_away(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=2)
+    for _ in range(40):  # the table stops the hand; without the limit the target sinks 4 m
+        env.step(torch.tensor([[0.0, 0.0, -1.0, 0.0, 1.0]]))
+    arm = u.agent.controller.controllers["arm"]
+    lead = torch.linalg.norm(arm._target_pose.p - arm.ee_pose_at_base.p, dim=-1)
+    assert float(lead) <= control.MAX_TARGET_LEAD + 1e-4
+    before = _tcp(env)[:, :3]
+    for _ in range(5):  # so going back up responds within two steps (not forty)
+        env.step(torch.tensor([[0.0, 0.0, 1.0, 0.0, 1.0]]))
+    assert float(_tcp(env)[0, 2] - before[0, 2]) > 0.1
+
+
 def test_full_modes_stay_available() -> None:
     e = gym.make(
         "StackAtTarget-v0",
