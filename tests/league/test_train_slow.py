@@ -2,9 +2,9 @@
 
 The initial value is the first round's N task executions, run with the untrained policies before
 any learning; the trained value is the run's last evaluation on the training goal (fixed seeds,
-no learning). Budget and settings are those measured in docs/benchmarks.md ("LEAGUE run"): Pick
-is learned first, so the progress it adds (a quarter of the two-cube plan, plus Place's partial
-reward) is what this test sees at this budget.
+no learning). Budget and settings are the `league` runs of configs/sweeps/stack_at_target_small.yaml
+(seed 0 here), measured in docs/benchmarks.md: Pick is learned first, so the progress it adds (a
+quarter of the two-cube plan, plus Place's partial reward) is what this test sees at this budget.
 """
 
 from __future__ import annotations
@@ -26,9 +26,10 @@ def test_league_train_raises_task_progress(tmp_path, capsys) -> None:
             seed=0,
             set=(
                 f"runs_dir={tmp_path}",
-                "curriculum.train_steps=4000",
-                "eval.episodes=8",
-                "eval.every_rounds=2",
+                "curriculum.train_steps=3000",
+                "curriculum.workers=1",
+                "eval.episodes=5",
+                "eval.every_rounds=1",
             ),
             progress=False,
         )
