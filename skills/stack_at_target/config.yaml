@@ -21,12 +21,12 @@ execution:
   heuristic: hmax
 curriculum:
   episodes_per_round: 4
-  train_steps: 3000
+  train_steps: 4000
   max_rounds: 100
-  budget_steps: 150000
+  budget_steps: 300000
   converge_rounds: 1
   pool_size: 2000
-  workers: 2
+  workers: 1
   asynchronous: true
   reward_mode: absorbing
   scripted: []
@@ -42,7 +42,7 @@ sac:
   actor_lr: 0.0003
   critic_lr: 0.0003
   alpha_lr: 0.0003
-  init_alpha: 0.1
+  init_alpha: 1.0
   autotune: true
   target_entropy: null
   log_std_min: -5.0
@@ -53,9 +53,9 @@ sac:
   updates_per_step: 0.5
   seed: 0
 eval:
-  episodes: 4
+  episodes: 8
   seed: 10000
   every_rounds: 2
   goals: []
 init_skills: null
-runs_dir: /tmp/train2
+runs_dir: runs
