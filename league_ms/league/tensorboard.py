@@ -91,7 +91,7 @@ def find_runs(path: Path) -> list[Path]:
     """`path` itself when it is a run, else every run directory below it (sorted)."""
     if (path / "metrics.jsonl").is_file():
         return [path]
-    return sorted(p.parent for p in path.rglob("metrics.jsonl") if "tensorboard" not in p.parts)
+    return sorted(p.parent for p in path.rglob("metrics.jsonl"))
 
 
 def tensorboard_main(cfg: TensorBoardConfig) -> int:
