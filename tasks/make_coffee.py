@@ -245,7 +245,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
           (m) of the pod's centre from the cavity axis;
         - depth = clip(-(pod bottom height below the mouth) / holder_depth, 0, 1), counted only
           while the pod is within the cavity's clearance of the axis (lined up);
-        - release = InHolder(o, m) * gripper opening.
+        - release = InHolder(o, m) * commanded gripper opening (`StepState.gripper_command`).
         1 exactly when the effects hold (InHolder(o, m), HandEmpty, not Holding(o)).
         """
         gs = self._gs(o)[:, 0]
@@ -257,7 +257,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
         align = (held | inside).float() * self._reach(lateral)
         lined_up = (lateral <= g.holder_half_size - self._half[gs, :2].amax(-1)).float()
         depth = lined_up * (-(local_z - self._rest[gs]) / g.holder_depth).clamp(0.0, 1.0)
-        return (align + depth + inside.float() * s.gripper_opening) / 3.0
+        return (align + depth + inside.float() * s.gripper_command) / 3.0
 
     @operator_reward("CloseLid")
     def reward_close_lid(self, s: StepState, m: torch.Tensor) -> torch.Tensor:

@@ -310,7 +310,7 @@ class PegInHoleEnv(LeagueTaskEnv):
           distances (m) of the peg's leading end and of its centre from the hole axis line;
         - depth = clip(depth of the leading end / min_insertion, 0, 1), counted only while the
           leading end is inside the hole's cross-section (lined up);
-        - release = In(p, h) * gripper opening.
+        - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`).
         1 exactly when the effects hold (In(p, h), HandEmpty, not Holding(p), not IsClear(h)).
         """
         held = s.take(s.grasped, p)[:, 0]
@@ -322,5 +322,5 @@ class PegInHoleEnv(LeagueTaskEnv):
         depth = lined_up * (self._pair(s, "depth", p, h)[:, 0] / self.config.min_insertion).clamp(
             0, 1
         )
-        release = inserted.float() * s.gripper_opening
+        release = inserted.float() * s.gripper_command
         return (align + depth + release) / 3.0

@@ -302,7 +302,9 @@ class StackAtTargetEnv(LeagueTaskEnv):
         - carry = (1 - tanh(10 d)) while Holding(c) or On(c, s), d = |cube - resting point on s|
           (m; the resting point is s's top centre: cube top, target centre or parking spot);
         - on = 1 if On(c, s);
-        - release = on * gripper opening (0 closed .. 1 fully open).
+        - release = on * commanded gripper opening (0 closing .. 1 fully open; the finger
+          target, `StepState.gripper_command`, which keeps rising while the fingers stall on
+          the cube).
         1 exactly when the effects hold (On(c, s), HandEmpty, not Holding(c), not Clear(s)).
         """
         cube = s.take(s.pose, c)[:, 0, :3]
@@ -311,5 +313,5 @@ class StackAtTargetEnv(LeagueTaskEnv):
         on = s.extra["on"][s.env_arange, c, sup][:, 0]
         held = s.take(s.grasped, c)[:, 0]
         carry = (held | on).float() * (1.0 - torch.tanh(10.0 * d))
-        release = on.float() * s.gripper_opening
+        release = on.float() * s.gripper_command
         return (carry + on.float() + release) / 3.0

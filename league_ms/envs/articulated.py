@@ -814,7 +814,8 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         - carry = (1 - tanh(10 d)) while Holding(o) or InCabinet(o, c), d = |o's grasp point -
           its rest point in c's tray| (m; the tray floor centre raised by o's rest height);
         - stowed = 1 if InCabinet(o, c) and Resting(o);
-        - release = stowed * gripper opening (0 closed .. 1 fully open).
+        - release = stowed * commanded gripper opening (0 closing .. 1 fully open;
+          `StepState.gripper_command`).
         1 exactly when the effects hold (HandEmpty, InCabinet(o, c), Resting(o), not Holding(o)).
         """
         gs, cs = self._gs(o), self._cs(c)
@@ -826,7 +827,7 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         held = s.take(s.grasped, o)[:, 0]
         carry = (held | inside).float() * self._reach(d)
         stowed = (inside & s.extra["resting"][s.env_arange, gs][:, 0]).float()
-        return (carry + stowed + stowed * s.gripper_opening) / 3.0
+        return (carry + stowed + stowed * s.gripper_command) / 3.0
 
     @operator_reward("Pull")
     def reward_pull(self, s: StepState, c: torch.Tensor) -> torch.Tensor:

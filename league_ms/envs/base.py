@@ -168,6 +168,12 @@ class StepState:
     """[N, 7] TCP pose in the robot base frame."""
     gripper_opening: torch.Tensor
     """[N] finger opening in [0, 1] (1 = fully open)."""
+    gripper_command: torch.Tensor
+    """[N] how far the last action told the gripper to open, in [0, 1]: the gripper controller's
+    finger target mapped linearly over its range (0 = the closing command -1, 1 = fully open).
+    Rewards for letting go read this rather than `gripper_opening`: fingers squeezing an object
+    stall on it, so the measured opening is flat (about half open on a 4 cm cube) over most of
+    the gripper channel and gives an exploring policy no hint that opening pays."""
     grasped: torch.Tensor
     """[N, n_objects] bool: the Panda grasps the object (contact-force test)."""
     extra: dict[str, torch.Tensor] = field(default_factory=dict)
@@ -522,13 +528,25 @@ class LeagueTaskEnv(BaseEnv):
         tcp = self._to_base_frame(self.agent.tcp.pose.raw_pose)
         qpos = self.agent.robot.get_qpos()
         opening = (qpos[:, -2:].sum(-1) / 0.08).clamp(0.0, 1.0)
+        command = self._gripper_command(opening)
         grasped = self._object_grasped()
         # Contact forces come from the last physics step, so right after a reset or a state
         # restore they describe the old state; use the flags known for the new one instead.
         grasped = torch.where(self._grasp_stale[:, None], self._grasp_known, grasped)
-        s = StepState(pose, tcp, opening, grasped, self._step_state_extra(pose))
+        s = StepState(pose, tcp, opening, command, grasped, self._step_state_extra(pose))
         self._state_cache = (self._cache_version, s)
         return s
+
+    def _gripper_command(self, opening: torch.Tensor) -> torch.Tensor:
+        """[N] the gripper controller's finger target in [0, 1] over its range (StepState);
+        the measured opening where the control mode has no joint-position gripper."""
+        ctrl = getattr(self.agent.controller, "controllers", {}).get("gripper")
+        target = getattr(ctrl, "_target_qpos", None)
+        if target is None:
+            return opening
+        lo = float(np.asarray(ctrl.config.lower, dtype=np.float64).ravel()[0])
+        hi = float(np.asarray(ctrl.config.upper, dtype=np.float64).ravel()[0])
+        return ((target[:, 0] - lo) / (hi - lo)).clamp(0.0, 1.0).to(opening.dtype)
 
     def _to_base_frame(self, world: torch.Tensor) -> torch.Tensor:
         """World poses [..., 7] -> robot base frame. The Panda's root never moves (fixed base at

@@ -118,3 +118,38 @@ def test_scripted_plan_every_seed(env, seed: int) -> None:
     env.reset(seed=seed)
     result = run_oracle_plan(env)
     assert bool(result.success.all()) and result.task_progress.item() == 1.0
+
+
+def test_place_release_term_follows_the_gripper_command(env) -> None:
+    """Fingers squeezing a cube stall on it, so the measured opening is the same for every
+    command from closed to just short of letting go; Place's release term reads the command,
+    so it rises along that whole range (an exploring policy learns that opening pays)."""
+    from league_ms.league.skills import ScriptedSkill
+
+    u = env.unwrapped
+    env.reset(seed=0, options={"blocking": False})
+    pick = next(op for op in u.ground_operators if str(op) == "Pick(cube1, table)")
+    place = next(op for op in u.ground_operators if str(op) == "Place(cube1, table)")
+    ids = torch.tensor([u.ground_operator_index[pick]])
+    mask = torch.ones(1, dtype=torch.bool)
+    skill = ScriptedSkill("Pick")
+    skill.reset(u, mask)
+    for _ in range(120):  # until the fingers close on the cube, before it is lifted
+        env.step(skill.act(u, ids, mask))
+        if "Holding(cube1)" in {str(a) for a in u.symbolic_state(0)}:
+            break
+    for _ in range(5):  # settle the grasp with the fingers squeezing
+        env.step(torch.tensor([[0.0, 0.0, 0.0, 0.0, -1.0]]))
+    place_id = torch.tensor([u.ground_operator_index[place]])
+    rewards, openings, commands = [], [], []
+    for grip in (-1.0, -0.6, -0.2, 0.1):
+        env.step(torch.tensor([[0.0, 0.0, 0.0, 0.0, grip]]))
+        s = u.step_state()
+        assert "On(cube1, table)" in {str(a) for a in u.symbolic_state(0)}
+        assert bool(s.grasped[0].any()), f"grip {grip} already let go"
+        rewards.append(float(u.operator_reward(place_id)[0]))
+        openings.append(float(s.gripper_opening[0]))
+        commands.append(float(s.gripper_command[0]))
+    assert max(openings) - min(openings) < 0.05, f"fingers moved: {openings}"
+    assert commands == pytest.approx([0.0, 0.2, 0.4, 0.55], abs=1e-4)
+    assert all(b > a + 0.04 for a, b in zip(rewards, rewards[1:])), rewards
