@@ -10,7 +10,11 @@ Pick(cube1, table) or Pick(cube2, target). Then
   plus a one-hot of the binding instead (the Symb+RL ablation);
 * reward = R_psi(x, op) in [0, 1] (`env.operator_reward`), see `RewardMode` for how it is fed;
 * success = op's expected effects hold in the parsed state (`env.effects_hold`); the episode
-  terminates there, or is truncated after the skill horizon H;
+  terminates there, or is truncated after the skill horizon H. With `verify="full"` (what
+  the curriculum uses, as Alg. 2 verifies F(x, op) subset of PARSE(x')) the skill must also keep
+  its frame, the start atoms that op neither adds nor deletes: while one of them is lost
+  R_psi counts as 0 and success cannot be reached (a Place that drops its cube onto the
+  target region instead of carrying it to the parking spot has failed, not succeeded);
 * action = the 5-DoF [dx, dy, dz, dyaw, grip] (league_ms.envs.control), advertised as the box
   `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`);
 * optionally a transition primitive at reset brings the TCP 0.04 m above op's object first:
@@ -127,6 +131,10 @@ class SkillEnvConfig:
     of the TCP. 0.25 caps translation at 2.5 cm per step (the scripted skills' speed) and 0.5 the
     yaw at 0.05 rad per step. The learners map their [-1, 1] outputs onto this box
     (`action_low`/`action_high`) and save it with their weights, so an executed skill keeps it."""
+    verify: str = "effects"
+    """"effects": success = op's effects hold. "full": also the frame atoms (true at the start,
+    neither added nor deleted by op) hold, and R_psi counts as 0 while one is lost; the
+    execution's `verify: full` (F(x, op) subset of PARSE(x')) seen from inside the skill."""
     autoreset: bool = True
     """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
 
@@ -142,6 +150,10 @@ class SkillEnvConfig:
             raise SkillEnvError(
                 f"SkillEnvConfig.action_bound={self.action_bound} needs {control.ACTION_DIM} "
                 "values in (0, 1]"
+            )
+        if self.verify not in ("effects", "full"):
+            raise SkillEnvError(
+                f"SkillEnvConfig.verify={self.verify!r} must be 'effects' or 'full'"
             )
         if self.reward_mode is RewardMode.ABSORBING and not self.terminate_on_success:
             raise SkillEnvError(
@@ -515,6 +527,8 @@ class SkillEnv:
         """[N] policy steps in the current episode."""
         self.approach_reached = torch.ones(n, dtype=torch.bool, device=dev)
         """[N] whether the episode's transition primitive reached its pose (True if none ran)."""
+        self.frame = torch.zeros((n, env._op_add.shape[1]), dtype=torch.bool, device=dev)
+        """[N, atoms] the episode's frame atoms (`verify="full"`; all False otherwise)."""
 
     # ---------------------------------------------------------------------------------- API
 
@@ -567,11 +581,13 @@ class SkillEnv:
         atoms = info["atoms"]
         ids = self.op_ids.clone()
         r_psi = env.operator_reward(ids, atoms=atoms)
-        success = env.effects_hold(ids, atoms)
+        frame_kept = (atoms | ~self.frame).all(-1)
+        success = env.effects_hold(ids, atoms) & frame_kept
         self.t += 1
         terminated = success if cfg.terminate_on_success else torch.zeros_like(success)
         truncated = (self.t >= cfg.horizon) & ~terminated
-        reward = r_psi - 1.0 if cfg.reward_mode is RewardMode.ABSORBING else r_psi
+        r = torch.where(frame_kept, r_psi, torch.zeros_like(r_psi))
+        reward = r - 1.0 if cfg.reward_mode is RewardMode.ABSORBING else r
         final_obs = self.extract(ids)
         obs = final_obs
         done = terminated | truncated
@@ -587,6 +603,7 @@ class SkillEnv:
                 "final_obs": final_obs,
                 "success": success,
                 "r_psi": r_psi,
+                "frame_kept": frame_kept,
                 "ground_op": ids,
                 "instance": self._instance_of[ids],
             },
@@ -627,6 +644,10 @@ class SkillEnv:
             if bool(need.any()):
                 reached = self.approach(self.env, self.op_ids, need)
                 self.approach_reached = torch.where(need, reached, self.approach_reached)
+        if self.cfg.verify == "full":  # the atoms op leaves alone, as they are after the approach
+            ids = self.op_ids[idx]
+            atoms = self.env.current_atoms()[idx]
+            self.frame[idx] = atoms & ~self.env._op_add[ids] & ~self.env._op_del[ids]
 
 
 def _gather(tree: Any, rows: torch.Tensor) -> Any:

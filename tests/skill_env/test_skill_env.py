@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -145,3 +147,63 @@ def test_motion_approach_at_reset(task_env, pick_pool):
         assert float(r.info["final_obs"][0, sl["robot.tcp_pos"]][2]) > float(tcp[2]) + 0.04
     finally:
         primitive.close()
+
+
+@pytest.fixture(scope="module")
+def place_pool(task_env) -> StartStatePool:
+    """Place start states; seed 3 of StackAtTarget starts with cube2 blocking the target."""
+    from league_ms.envs.start_pool import CollectConfig, collect_start_states
+
+    pool = collect_start_states(task_env, "Place", 16, seed=0, config=CollectConfig(progress=False))
+    assert "Place(cube2, table)" in pool.labels(), pool.labels()
+    return pool
+
+
+def test_full_verify_fails_a_place_that_drops_its_cube_on_the_target(task_env, place_pool):
+    """Place(cube2, table) right after Pick(cube2, target): shifting the cube 3 cm and letting go
+    puts it on the table (the effects hold) but inside the target region, which loses
+    Clear(target), a frame atom that Place must keep (what a learned Place did in evaluation)."""
+    row = row_of(place_pool, "Place(cube2, table)")
+    cfg = SkillEnvConfig("Place", horizon=30, autoreset=False)
+    shift = [torch.tensor([[0.15, 0.0, 0.0, 0.0, -1.0]])] * 2
+    drop = [torch.tensor([[0.0, 0.0, 0.0, 0.0, 1.0]])] * 20
+    results = {}
+    for verify in ("effects", "full"):
+        se = SkillEnv(task_env, place_pool, dataclasses.replace(cfg, verify=verify))
+        se.reset_to([row])
+        assert "Clear(target)" in {str(a) for a in task_env.symbolic_state(0)}
+        for a in shift + drop:
+            r = se.step(a)
+            if bool(r.terminated[0]):
+                break
+        atoms = {str(a) for a in task_env.symbolic_state(0)}
+        assert {"On(cube2, table)", "HandEmpty()"} <= atoms and "Clear(target)" not in atoms
+        results[verify] = r
+    e, f = results["effects"], results["full"]
+    assert bool(e.info["success"][0]) and float(e.reward[0]) == 0.0  # effects alone: success
+    assert not bool(f.info["frame_kept"][0]) and not bool(f.info["success"][0])
+    assert not bool(f.terminated[0]) and float(f.info["r_psi"][0]) == 1.0
+    assert float(f.reward[0]) == -1.0  # R_psi counts as 0 while the frame is broken
+
+
+def test_full_verify_passes_the_scripted_place(task_env, place_pool):
+    from league_ms.envs.scripted import PlaceOnSupport
+
+    se = SkillEnv(
+        task_env, place_pool, SkillEnvConfig("Place", horizon=80, autoreset=False, verify="full")
+    )
+    skill = PlaceOnSupport(task_env)
+    for label in ("Place(cube2, table)", "Place(cube1, target)"):
+        se.reset_to([row_of(place_pool, label)])
+        skill.reset()
+        for _ in range(80):
+            r = se.step(skill.act(task_env._op_args[se.op_ids]))
+            assert bool(r.info["frame_kept"][0]), f"{label} lost a frame atom"
+            if bool(r.terminated[0]):
+                break
+        assert bool(r.info["success"][0]) and float(r.reward[0]) == 0.0, label
+
+
+def test_verify_must_be_known():
+    with pytest.raises(SkillEnvError, match="verify='partial'"):
+        SkillEnvConfig(verify="partial")

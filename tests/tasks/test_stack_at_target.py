@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import gymnasium as gym
 import pytest
 import torch
@@ -152,4 +154,4 @@ def test_place_release_term_follows_the_gripper_command(env) -> None:
         commands.append(float(s.gripper_command[0]))
     assert max(openings) - min(openings) < 0.05, f"fingers moved: {openings}"
     assert commands == pytest.approx([0.0, 0.2, 0.4, 0.55], abs=1e-4)
-    assert all(b > a + 0.04 for a, b in zip(rewards, rewards[1:])), rewards
+    assert all(b > a + 0.04 for a, b in itertools.pairwise(rewards)), rewards
