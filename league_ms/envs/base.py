@@ -467,11 +467,10 @@ class LeagueTaskEnv(BaseEnv):
         if self._five_dof and action is not None and not isinstance(action, dict):
             a = torch.as_tensor(action, dtype=torch.float32, device=self.device)
             action = control.five_dof_to_ee_delta_pose(a)
-            arm = self.agent.controller.controllers["arm"]
-            if getattr(arm, "_target_pose", None) is not None:
-                action = control.limit_target_lead(
-                    action, arm._target_pose.p, arm.ee_pose_at_base.p
-                )
+            target = control.arm_target_pose(self.agent)
+            if target is not None:
+                tcp = self.agent.controller.controllers["arm"].ee_pose_at_base
+                action = control.limit_target_lead(action, target.p, tcp.p)
         return super()._step_action(action)
 
     # ----------------------------------------------------------------------------------------
@@ -540,10 +539,10 @@ class LeagueTaskEnv(BaseEnv):
     def _gripper_command(self, opening: torch.Tensor) -> torch.Tensor:
         """[N] the gripper controller's finger target in [0, 1] over its range (StepState);
         the measured opening where the control mode has no joint-position gripper."""
-        ctrl = getattr(self.agent.controller, "controllers", {}).get("gripper")
-        target = getattr(ctrl, "_target_qpos", None)
+        target = control.gripper_target_qpos(self.agent)
         if target is None:
             return opening
+        ctrl = self.agent.controller.controllers["gripper"]
         lo = float(np.asarray(ctrl.config.lower, dtype=np.float64).ravel()[0])
         hi = float(np.asarray(ctrl.config.upper, dtype=np.float64).ravel()[0])
         return ((target[:, 0] - lo) / (hi - lo)).clamp(0.0, 1.0).to(opening.dtype)
@@ -826,11 +825,11 @@ class LeagueTaskEnv(BaseEnv):
         sim = {k: v for k, v in state.items() if k in ("actors", "articulations")}
         super().set_state_dict(sim, env_idx)
         target = state.get("controller", {}).get("arm", {}).get("target_pose")
-        arm = getattr(self.agent.controller, "controllers", {}).get("arm")
-        if target is not None and getattr(arm, "_target_pose", None) is not None:
-            raw = arm._target_pose.raw_pose.clone()
+        current = control.arm_target_pose(self.agent)
+        if target is not None and current is not None:
+            raw = current.raw_pose.clone()
             raw[idx] = target.to(self.device)
-            arm._target_pose = Pose.create(raw)
+            self.agent.controller.controllers["arm"]._target_pose = Pose.create(raw)
         self._invalidate()
 
 

@@ -19,6 +19,8 @@ the gripper counter-clockwise (positive yaw about +z), as a robosuite user expec
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -102,3 +104,43 @@ def limit_target_lead(
     out = ee_action.clone()
     out[:, :3] = ((limited - target_pos) / POS_SCALE).clamp(-1.0, 1.0)
     return out
+
+
+# ------------------------------------------------------------------------------------------
+# Controller state. ManiSkill 3.0.1 keeps the targets of its PD controllers in private fields
+# (`_target_pose` of the end-effector controllers, `_target_qpos` of the joint ones); these
+# helpers are the one place that reads or rewrites them.
+
+
+def sub_controllers(controller: Any) -> dict[str, Any]:
+    """Name -> controller of an agent's (combined) controller; a single one counts as 'arm'."""
+    return dict(getattr(controller, "controllers", {"arm": controller}))
+
+
+def arm_target_pose(agent: Any) -> Any:
+    """The arm controller's target TCP pose (a ManiSkill Pose, robot base frame, batched), or
+    None where the arm controller tracks no pose target (joint-space modes, before a reset)."""
+    arm = sub_controllers(agent.controller).get("arm")
+    return getattr(arm, "_target_pose", None)
+
+
+def gripper_target_qpos(agent: Any) -> torch.Tensor | None:
+    """[N, joints] the gripper controller's finger targets, or None where it has none."""
+    gripper = sub_controllers(agent.controller).get("gripper")
+    return getattr(gripper, "_target_qpos", None)
+
+
+def resync_controller_targets(controller: Any) -> None:
+    """Make target-tracking controllers start from the configuration the sim is now in.
+
+    `pd_ee_target_delta_pose` integrates actions onto its previous *target*; after a state is
+    written or a joint-space motion ran, that target still describes the old arm pose and the
+    first action would pull the arm back there, so it is overwritten with the measured pose.
+    """
+    for ctrl in sub_controllers(controller).values():
+        if not getattr(ctrl.config, "use_target", False):
+            continue
+        if hasattr(ctrl, "ee_pose_at_base"):
+            ctrl._target_pose = ctrl.ee_pose_at_base
+        elif getattr(ctrl, "_target_qpos", None) is not None:
+            ctrl._target_qpos = ctrl.qpos.clone()

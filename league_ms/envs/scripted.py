@@ -112,8 +112,7 @@ class WaypointSkill:
 
     def controller_target(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The arm controller's current target TCP pose (base frame): position [N, 3], yaw [N]."""
-        arm = self.env.agent.controller.controllers["arm"]
-        target = arm._target_pose
+        target = control.arm_target_pose(self.env.agent)
         return target.p, yaw_of(target.q)
 
     def act(self, args: torch.Tensor) -> torch.Tensor:

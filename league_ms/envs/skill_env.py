@@ -174,12 +174,6 @@ def quat_to_rot6d(q: torch.Tensor) -> torch.Tensor:
     return torch.cat((c0, c1), -1)
 
 
-def _arm_target(env: LeagueTaskEnv) -> torch.Tensor | None:
-    ctrl = getattr(env.agent.controller, "controllers", {}).get("arm")
-    target = getattr(ctrl, "_target_pose", None)
-    return None if target is None else target.p
-
-
 class SkillObservation:
     """EXTRACT(x, op) for one lifted operator of a task: a fixed layout, batched over envs.
 
@@ -249,8 +243,8 @@ class SkillObservation:
         env = self.env
         s = env.step_state()
         tcp = s.tcp
-        target = _arm_target(env)
-        lead = torch.zeros_like(tcp[:, :3]) if target is None else target - tcp[:, :3]
+        target = control.arm_target_pose(env.agent)
+        lead = torch.zeros_like(tcp[:, :3]) if target is None else target.p - tcp[:, :3]
         return torch.cat(
             [
                 tcp[:, :3],

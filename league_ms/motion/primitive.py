@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from league_ms.envs.control import resync_controller_targets, sub_controllers
 from league_ms.motion.approach import ApproachConfig, ApproachRequest, PlanningPool
 from league_ms.motion.ik import approach_pose, pose_error
 from league_ms.motion.result import ExecutionReport, MotionError, MotionResult, MotionStatus
@@ -88,10 +89,6 @@ def approach_requests(
 # ----------------------------------------------------------------------------- execution
 
 
-def _sub_controllers(controller: Any) -> dict[str, Any]:
-    return dict(getattr(controller, "controllers", {"arm": controller}))
-
-
 def _is_arm(ctrl: Any) -> bool:
     return any(j.name == ARM_JOINTS[0] for j in getattr(ctrl, "joints", []))
 
@@ -109,17 +106,6 @@ def _hold_action(ctrl: Any) -> torch.Tensor:
         high = torch.as_tensor(space.high, device=target.device, dtype=target.dtype)
         target = (target - 0.5 * (high + low)) / (0.5 * (high - low))
     return target.float()
-
-
-def _resync_targets(controller: Any) -> None:
-    """Make target-tracking arm controllers start from the measured pose after the approach."""
-    for ctrl in _sub_controllers(controller).values():
-        if not _is_arm(ctrl) or not getattr(ctrl.config, "use_target", False):
-            continue
-        if hasattr(ctrl, "ee_pose_at_base"):
-            ctrl._target_pose = ctrl.ee_pose_at_base
-        elif hasattr(ctrl, "_target_qpos"):
-            ctrl._target_qpos = ctrl.qpos.clone()
 
 
 def _arm_qpos(agent: Any) -> np.ndarray:
@@ -182,13 +168,13 @@ def execute_approaches(
         raise MotionError(f"got {len(plans)} plans for {n} envs; pass None for envs not moving")
     runs = [_EnvRun(i, p) for i, p in enumerate(plans)]
     prev_mode = agent.control_mode
-    prev_ctrls = _sub_controllers(agent.controller)
+    prev_ctrls = sub_controllers(agent.controller)
     agent.set_control_mode(cfg.joint_control_mode)
     try:
         # A controller created on the fly has no targets yet; every target is overwritten below
         # with absolute joint positions (arm) or the previous mode's targets (gripper).
         agent.controller.reset()
-        new_ctrls = _sub_controllers(agent.controller)
+        new_ctrls = sub_controllers(agent.controller)
         extra = {
             k: _hold_action(prev_ctrls.get(k, c)) for k, c in new_ctrls.items() if not _is_arm(c)
         }
@@ -236,7 +222,7 @@ def execute_approaches(
                     r.done = True
     finally:
         agent.set_control_mode(prev_mode)
-        _resync_targets(agent.controller)
+        resync_controller_targets(agent.controller)
     tcp = agent.tcp.pose.raw_pose.detach().cpu().numpy()
     reports = []
     for r in runs:

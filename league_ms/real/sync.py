@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from league_ms.envs.control import resync_controller_targets
 from league_ms.perception.errors import MissingObjectError
 from league_ms.perception.filtering import SceneEstimate
 from league_ms.perception.geometry import (
@@ -188,24 +189,6 @@ def _joint_qpos(env: Any, entity: str, index: int, env_idx: int) -> float:
     return float(env.unwrapped.scene.articulations[entity].get_qpos()[env_idx, index])
 
 
-def resync_controller_targets(env: Any) -> None:
-    """Make target-tracking arm controllers start from the configuration just written.
-
-    `pd_ee_target_delta_pose` integrates actions onto its previous *target*; after a state is
-    written, that target still describes the old arm pose and the first action would pull the
-    arm back there. ManiSkill keeps it in `_target_pose` / `_target_qpos`, so (as the motion
-    primitive does after a joint-space approach) we overwrite it with the measured pose.
-    """
-    controller = env.unwrapped.agent.controller
-    for ctrl in dict(getattr(controller, "controllers", {"arm": controller})).values():
-        if not getattr(ctrl.config, "use_target", False):
-            continue
-        if hasattr(ctrl, "ee_pose_at_base"):
-            ctrl._target_pose = ctrl.ee_pose_at_base
-        elif getattr(ctrl, "_target_qpos", None) is not None:
-            ctrl._target_qpos = ctrl.qpos.clone()
-
-
 def _write_robot(env: Any, state: dict, robot: RobotState, env_idx: int) -> None:
     art = env.unwrapped.agent.robot
     names = [j.name for j in art.get_active_joints()]
@@ -350,7 +333,7 @@ def sync(
                 state["actors"][b.entity][env_idx, :7] = _raw(T)
                 state["actors"][b.entity][env_idx, 7:13] = 0.0
         base.set_state_dict(state)
-    resync_controller_targets(base)
+    resync_controller_targets(base.agent.controller)
     gripper = None if robot is None else _gripper_action(base, robot.gripper_command)
     _settle(base, cfg.settle_steps, gripper, env_idx)
 

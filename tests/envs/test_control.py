@@ -102,12 +102,25 @@ def test_pushing_into_the_table_does_not_run_the_target_away(env) -> None:
     for _ in range(40):  # the table stops the hand; without the limit the target sinks 4 m
         env.step(torch.tensor([[0.0, 0.0, -1.0, 0.0, 1.0]]))
     arm = u.agent.controller.controllers["arm"]
-    lead = torch.linalg.norm(arm._target_pose.p - arm.ee_pose_at_base.p, dim=-1)
+    lead = torch.linalg.norm(control.arm_target_pose(u.agent).p - arm.ee_pose_at_base.p, dim=-1)
     assert float(lead) <= control.MAX_TARGET_LEAD + 1e-4
     before = _tcp(env)[:, :3]
     for _ in range(5):  # so going back up responds within two steps (not forty)
         env.step(torch.tensor([[0.0, 0.0, 1.0, 0.0, 1.0]]))
     assert float(_tcp(env)[0, 2] - before[0, 2]) > 0.1
+
+
+def test_controller_targets_are_read_and_resynced(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=4)
+    for _ in range(9):  # down into the table: the target leads the blocked hand
+        env.step(torch.tensor([[0.0, 0.0, -1.0, 0.0, -1.0]]))
+    tcp = u.agent.controller.controllers["arm"].ee_pose_at_base.p
+    target = control.arm_target_pose(u.agent)
+    assert float(torch.linalg.norm(target.p - tcp)) > 0.05
+    assert torch.allclose(control.gripper_target_qpos(u.agent), torch.tensor(-0.01), atol=1e-6)
+    control.resync_controller_targets(u.agent.controller)
+    assert torch.allclose(control.arm_target_pose(u.agent).p, tcp, atol=1e-6)
 
 
 def test_full_modes_stay_available() -> None:
