@@ -135,6 +135,11 @@ class SkillEnvConfig:
     """"effects": success = op's effects hold. "full": also the frame atoms (true at the start,
     neither added nor deleted by op) hold, and R_psi counts as 0 while one is lost; the
     execution's `verify: full` (F(x, op) subset of PARSE(x')) seen from inside the skill."""
+    sampling: str = "uniform"
+    """How resets draw pool rows. "uniform": every row alike. "balanced": every ground operator
+    of the pool alike (a row's weight is 1 / its ground operator's row count), so a rare failure
+    such as Place(cube2, cube1), recorded only in episodes that got three skills far, is trained
+    as often as the common Place(cube1, target)."""
     autoreset: bool = True
     """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
 
@@ -154,6 +159,10 @@ class SkillEnvConfig:
         if self.verify not in ("effects", "full"):
             raise SkillEnvError(
                 f"SkillEnvConfig.verify={self.verify!r} must be 'effects' or 'full'"
+            )
+        if self.sampling not in ("uniform", "balanced"):
+            raise SkillEnvError(
+                f"SkillEnvConfig.sampling={self.sampling!r} must be 'uniform' or 'balanced'"
             )
         if self.reward_mode is RewardMode.ABSORBING and not self.terminate_on_success:
             raise SkillEnvError(
@@ -544,6 +553,11 @@ class SkillEnv:
         )
         self._entry_approached = pool.approached_mask().to(dev)
         self._states = pool.rows(torch.arange(len(pool)), dev)
+        # balanced reset draws weigh rows on the CPU, where the generator lives
+        self._row_weights: torch.Tensor | None = None
+        if self.cfg.sampling == "balanced":
+            ids = self._entry_ops.cpu()
+            self._row_weights = 1.0 / torch.bincount(ids)[ids].float()
 
     def reset(self, seed: int | None = None) -> torch.Tensor:
         """Reset every env from the pool; [N, obs_dim] observations."""
@@ -625,7 +639,10 @@ class SkillEnv:
         idx = mask.nonzero()[:, 0]
         k = len(idx)
         if rows is None:
-            rows = torch.randint(len(self.pool), (k,), generator=self.generator)
+            if self._row_weights is None:
+                rows = torch.randint(len(self.pool), (k,), generator=self.generator)
+            else:
+                rows = torch.multinomial(self._row_weights, k, True, generator=self.generator)
         rows = rows.to(self.device)
         self.env.set_state_dict(_gather(self._states, rows), idx)
         self.entry[idx] = rows

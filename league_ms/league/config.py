@@ -25,6 +25,9 @@ class CurriculumConfig:
     """Converged = this many rounds in a row in which every skill succeeded in all N runs."""
     pool_size: int = 2000
     """Start states kept per skill (its failure states, oldest dropped first)."""
+    pool_sampling: Literal["uniform", "balanced"] = "uniform"
+    """How training resets draw failure states: every state alike, or every ground operator
+    alike (league_ms.envs.skill_env.SkillEnvConfig.sampling)."""
     workers: int = 2
     """CPU: SkillEnv worker processes per training call (GPU: ignored, one batched env)."""
     asynchronous: bool = True
@@ -40,6 +43,10 @@ class CurriculumConfig:
         for name in ("episodes_per_round", "train_steps", "max_rounds", "budget_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.pool_sampling not in ("uniform", "balanced"):
+            raise ValueError(
+                f"pool_sampling must be 'uniform' or 'balanced', got {self.pool_sampling!r}"
+            )
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
 

@@ -120,6 +120,7 @@ def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
         approach_height=ex.approach_height,
         approach_param=param or 0,
         verify=ex.verify,
+        sampling=cfg.curriculum.pool_sampling,
     )
 
 

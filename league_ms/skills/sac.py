@@ -74,7 +74,8 @@ class SACConfig:
     buffer_size: int = 1_000_000
     """Capacity of the replay buffer `train_sac` creates when none is given."""
     learning_starts: int = 5_000
-    """Env steps of uniform random actions before the policy acts and updates begin."""
+    """Env steps of uniform random actions before the policy acts and updates begin; updates also
+    wait until the replay buffer holds this many transitions (a warm-started learner)."""
     train_freq: int = 1
     """Vector-env steps between bursts of gradient updates."""
     updates_per_step: float = 1.0
@@ -325,8 +326,15 @@ def train_sac(
         bar.update(n)
 
         # ALGO LOGIC: gradient updates at the configured update-to-data ratio
-        # (counted on the learner's global step, so a resumed run keeps the same schedule)
-        if agent.env_steps >= cfg.learning_starts and (agent.env_steps // n) % cfg.train_freq == 0:
+        # (counted on the learner's global step, so a resumed run keeps the same schedule).
+        # A warm-started learner (loaded skill, fresh buffer) acts by its policy at once but waits
+        # for `learning_starts` transitions: updates on a buffer of a few rows overfit the critic
+        # and undo the loaded policy (measured: a shipped Pick fell from 1.0 to 0.76 success).
+        if (
+            agent.env_steps >= cfg.learning_starts
+            and len(buffer) >= min(cfg.learning_starts, buffer.capacity)
+            and (agent.env_steps // n) % cfg.train_freq == 0
+        ):
             owed += cfg.updates_per_step * n * cfg.train_freq
             while owed >= 1.0:
                 losses = agent.update(buffer.sample(cfg.batch_size, agent.device))

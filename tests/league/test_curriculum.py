@@ -101,3 +101,14 @@ def test_bad_config_key_is_rejected_with_its_name(tmp_path, capsys) -> None:
 def test_shipped_task_configs_load() -> None:
     cfg = load_league_config("StackAtTarget-v0", None)
     assert cfg.task == "StackAtTarget-v0" and cfg.curriculum.episodes_per_round >= 1
+
+
+def test_skill_envs_get_the_execution_verify_and_the_pool_sampling() -> None:
+    from league_ms.league.curriculum import _skill_env_config
+
+    cfg = load_league_config("StackAtTarget-v0", None, ("curriculum.pool_sampling=balanced",))
+    skill = _skill_env_config(cfg, "Place")
+    assert (skill.sampling, skill.verify) == ("balanced", cfg.execution.verify)
+    assert skill.horizon == cfg.execution.horizon
+    with pytest.raises(ConfigError, match="pool_sampling"):
+        load_league_config("StackAtTarget-v0", None, ("curriculum.pool_sampling=rare",))

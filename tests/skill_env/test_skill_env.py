@@ -207,3 +207,28 @@ def test_full_verify_passes_the_scripted_place(task_env, place_pool):
 def test_verify_must_be_known():
     with pytest.raises(SkillEnvError, match="verify='partial'"):
         SkillEnvConfig(verify="partial")
+
+
+def test_balanced_sampling_draws_every_ground_operator_alike(task_env, place_pool):
+    """The curriculum's failure pools are lopsided (Place(cube1, target) fails far more often
+    than the stacking Place(cube2, cube1), which only a three-skill-deep episode reaches)."""
+    labels = place_pool.labels()
+    counts = {label: labels.count(label) for label in set(labels)}
+    assert max(counts.values()) >= 2 * min(counts.values()), counts  # a lopsided pool
+    shares = {}
+    for sampling in ("uniform", "balanced"):
+        se = SkillEnv(task_env, place_pool, SkillEnvConfig("Place", sampling=sampling))
+        se.generator.manual_seed(0)
+        drawn = []
+        for _ in range(300):
+            se._reset_envs(torch.ones(1, dtype=torch.bool))
+            drawn.append(labels[int(se.entry[0])])
+        shares[sampling] = {label: drawn.count(label) / len(drawn) for label in counts}
+    for label, n in counts.items():
+        assert shares["uniform"][label] == pytest.approx(n / len(labels), abs=0.08), shares
+        assert shares["balanced"][label] == pytest.approx(1 / len(counts), abs=0.08), shares
+
+
+def test_sampling_must_be_known():
+    with pytest.raises(SkillEnvError, match="sampling='weighted'"):
+        SkillEnvConfig(sampling="weighted")

@@ -57,6 +57,24 @@ def test_sac_solves_point_reach_within_budget() -> None:
     assert result.final.success_rate >= 0.6  # stochastic training episodes, last interval
 
 
+def test_warm_started_learner_waits_for_learning_starts_transitions() -> None:
+    """A loaded learner (env_steps past learning_starts) with a fresh buffer acts by its policy
+    but makes no update until the buffer holds learning_starts transitions."""
+    env = _env(num_envs=16)
+    agent = SAC(env.obs_dim, env.act_dim, FAST)
+    train_sac(env, FAST, total_steps=1_600, agent=agent, progress=False)
+    updates = agent.num_updates
+    assert updates > 0
+    calls: list[str] = []
+    agent.random_action = lambda n: calls.append("random") or torch.zeros(n, env.act_dim)
+    buf = ReplayBuffer(50_000, env.obs_dim, env.act_dim)
+    train_sac(env, FAST, total_steps=992, agent=agent, buffer=buf, progress=False)
+    assert len(buf) == 992 and agent.num_updates == updates  # 992 < 1000: no update yet
+    assert calls == []  # warm start: the policy acts, not uniform noise
+    train_sac(env, FAST, total_steps=16, agent=agent, buffer=buf, progress=False)
+    assert agent.num_updates == updates + 0.25 * 16  # the step reaching 1008 rows updates
+
+
 def test_update_moves_targets_by_polyak_and_learns_temperature() -> None:
     agent = SAC(4, 2, SACConfig(hidden=(32, 32), tau=0.1))
     buf = ReplayBuffer(1000, 4, 2)
