@@ -15,7 +15,7 @@ curriculum:
   max_rounds: 100
   budget_steps: 200000
   workers: 2
-  pool_sampling: balanced  # each failing ground operator alike: Place(cube2, cube1) is rare
+  pool_sampling: uniform   # balanced oversamples rare easy failures (measured: Place(cube2, table))
 sac:
   hidden: [256, 256]
   gamma: 0.9

@@ -137,9 +137,11 @@ class SkillEnvConfig:
     execution's `verify: full` (F(x, op) subset of PARSE(x')) seen from inside the skill."""
     sampling: str = "uniform"
     """How resets draw pool rows. "uniform": every row alike. "balanced": every ground operator
-    of the pool alike (a row's weight is 1 / its ground operator's row count), so a rare failure
-    such as Place(cube2, cube1), recorded only in episodes that got three skills far, is trained
-    as often as the common Place(cube1, target)."""
+    of the pool alike (a row's weight is 1 / its ground operator's row count), so an instance
+    whose failures are rare in the pool is trained as often as a frequent one. It also favours
+    rare failures of easy instances: in the shipped StackAtTarget run, Place(cube2, table) held
+    4 of 70 Place failure states and got a third of the resets, the stacking Place(cube2, cube1)
+    28 of 70 and a third too (uniform: 40%)."""
     autoreset: bool = True
     """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
 

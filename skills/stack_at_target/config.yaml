@@ -23,10 +23,11 @@ curriculum:
   episodes_per_round: 4
   train_steps: 4000
   max_rounds: 100
-  budget_steps: 300000
+  budget_steps: 200000
   converge_rounds: 1
   pool_size: 2000
-  workers: 1
+  pool_sampling: balanced
+  workers: 2
   asynchronous: true
   reward_mode: absorbing
   scripted: []
@@ -57,5 +58,5 @@ eval:
   seed: 10000
   every_rounds: 2
   goals: []
-init_skills: null
+init_skills: skills/stack_at_target
 runs_dir: runs
