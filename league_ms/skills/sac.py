@@ -329,7 +329,8 @@ def train_sac(
         # (counted on the learner's global step, so a resumed run keeps the same schedule).
         # A warm-started learner (loaded skill, fresh buffer) acts by its policy at once but waits
         # for `learning_starts` transitions: updates on a buffer of a few rows overfit the critic
-        # and undo the loaded policy (measured: a shipped Pick fell from 1.0 to 0.76 success).
+        # and can undo the loaded policy (a shipped Pick fell from 1.0 to 0.76 success in a run
+        # without this wait; with it, Pick stayed at 0.92-1.00 while being retrained).
         if (
             agent.env_steps >= cfg.learning_starts
             and len(buffer) >= min(cfg.learning_starts, buffer.capacity)

@@ -210,8 +210,9 @@ def test_verify_must_be_known():
 
 
 def test_balanced_sampling_draws_every_ground_operator_alike(task_env, place_pool):
-    """The curriculum's failure pools are lopsided (Place(cube1, target) fails far more often
-    than the stacking Place(cube2, cube1), which only a three-skill-deep episode reaches)."""
+    """Balanced draws give every ground operator of a lopsided pool the same share of resets;
+    uniform draws follow the row counts (the scripted collection rarely records Place(cube2,
+    table), so this pool is lopsided)."""
     labels = place_pool.labels()
     counts = {label: labels.count(label) for label in set(labels)}
     assert max(counts.values()) >= 2 * min(counts.values()), counts  # a lopsided pool
