@@ -123,6 +123,11 @@ class SkillEnvConfig:
     """Which operator parameter's object the approach goes to (0: Pick's ?c)."""
     approach_max_steps: int = 80
     """Control steps the scripted approach may take before giving up (the env stays put)."""
+    approach_held: int | None = None
+    """The parameter of the object the gripper holds at the start (Place's ?c = 0), or None.
+    Set, the approach carries it to `approach_height` above its resting point on parameter
+    `approach_param`'s support, always with the scripted waypoints (`ScriptedApproach(held=)`):
+    the OMPL collision model has no geometry for an object in the hand."""
     action_bound: tuple[float, float, float, float, float] = (0.25, 0.25, 0.25, 0.5, 1.0)
     """Per-channel bound b of the skill's action box [-b, b] inside the 5-DoF box [-1, 1].
 
@@ -353,12 +358,55 @@ class _ApproachWaypoints(WaypointSkill):
         ]
 
 
+class _CarryWaypoints(WaypointSkill):
+    """Carry the held object (parameter `held`) to `height` above its resting point on the
+    support (parameter `param`, `env.support_top`), gripper closed: rise, above, down.
+
+    The paper's transition primitive for placing skills: "0.04 m higher than the ... placement
+    position of interest". Goals are corrected by the grasp offset (TCP minus object), so the
+    object's bottom, not the TCP, ends `height` above the support's top; the yaw is kept.
+    """
+
+    operator = "carry"
+
+    def __init__(
+        self,
+        env: LeagueTaskEnv,
+        param: int,
+        held: int,
+        height: float,
+        config: ScriptedSkillConfig | None = None,
+    ) -> None:
+        super().__init__(env, config)
+        self.param, self.held, self.height = param, held, height
+
+    def phases(self, s, args: torch.Tensor) -> list[Phase]:
+        c = self.cfg
+        obj = s.take(s.pose, args[:, self.held : self.held + 1])[:, 0, :3]
+        rest = self.env.support_top(s, args[:, self.param : self.param + 1])[:, 0]
+        goal = rest + (s.tcp[:, :3] - obj)
+        goal[:, 2] += self.height
+        high = goal.clone()
+        high[:, 2] = torch.clamp(high[:, 2], min=c.safe_height)
+        _, ctrl_yaw = self.controller_target()
+        any_yaw, closed = 2 * math.pi, control.GRIPPER_CLOSED
+        return [
+            Phase(self._rise(s), ctrl_yaw, closed, 0.02, yaw_tol=any_yaw),
+            Phase(high, ctrl_yaw, closed, 0.01, yaw_tol=any_yaw),
+            Phase(goal, ctrl_yaw, closed, 0.004, dwell=3, max_step=c.max_step / 2, yaw_tol=any_yaw),
+            Phase(self._hold(s), ctrl_yaw, closed, 1.0, yaw_tol=any_yaw),
+        ]
+
+
 class ScriptedApproach:
     """A transition primitive on the 5-DoF controller: TCP to `height` above op's object.
 
     The fallback of the motion-planned approach: no collision checking, straight waypoints at the
     safe height, the grasp yaw of the task's scripted skill for this operator (its `yaw_period`,
     else pi). Envs outside `mask` hold still meanwhile (their target and gripper stay put).
+    With `held` (the parameter of an object the gripper holds, e.g. Place's ?c) it carries that
+    object instead, to `height` above its resting point on parameter `param`'s support
+    (`_CarryWaypoints`).
     """
 
     def __init__(
@@ -368,13 +416,18 @@ class ScriptedApproach:
         max_steps: int = 80,
         yaw_period: float | None = None,
         config: ScriptedSkillConfig | None = None,
+        held: int | None = None,
     ) -> None:
         self.height, self.param, self.max_steps = height, param, max_steps
-        self.yaw_period, self.config = yaw_period, config
-        self._skills: dict[int, _ApproachWaypoints] = {}
+        self.yaw_period, self.config, self.held = yaw_period, config, held
+        self._skills: dict[int, WaypointSkill] = {}
 
-    def _skill(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> _ApproachWaypoints:
+    def _skill(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> WaypointSkill:
         key = id(env)
+        if key not in self._skills and self.held is not None:
+            self._skills[key] = _CarryWaypoints(
+                env, self.param, self.held, self.height, self.config
+            )
         if key not in self._skills:
             period = self.yaw_period
             if period is None:
@@ -470,8 +523,10 @@ def make_approach(cfg: SkillEnvConfig, seed: int = 0) -> Any:
     """The transition primitive `cfg.approach` names (None for ApproachMode.NONE)."""
     if cfg.approach is ApproachMode.NONE:
         return None
-    if cfg.approach is ApproachMode.SCRIPTED:
-        return ScriptedApproach(cfg.approach_height, cfg.approach_param, cfg.approach_max_steps)
+    if cfg.approach is ApproachMode.SCRIPTED or cfg.approach_held is not None:
+        return ScriptedApproach(
+            cfg.approach_height, cfg.approach_param, cfg.approach_max_steps, held=cfg.approach_held
+        )
     return MotionApproach(cfg.approach_height, cfg.approach_param, seed=seed)
 
 

@@ -119,6 +119,7 @@ def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
         approach=approach,
         approach_height=ex.approach_height,
         approach_param=param or 0,
+        approach_held=ex.carry_params.get(operator) if approach != "none" else None,
         verify=ex.verify,
         sampling=cfg.curriculum.pool_sampling,
     )

@@ -39,7 +39,14 @@ from league_ms.symbolic.structs import GroundOperator
 
 DEFAULT_APPROACH_PARAMS: dict[str, int] = {"Pick": 0, "Pull": 0, "Push": 0, "CloseLid": 0}
 """Operator -> parameter whose object the transition primitive approaches. Operators that start
-while holding an object (Place, Insert, InsertHolder) have none: the preceding Pick ends above."""
+while holding an object (Place, Insert, InsertHolder) have none by default: they start where
+the preceding Pick ended. A task config can give them one (StackAtTarget: Place -> 1, its
+support); with a `carry_params` entry the primitive then carries the held object there."""
+
+DEFAULT_CARRY_PARAMS: dict[str, int] = {"Place": 0, "Insert": 0, "InsertHolder": 0}
+"""Operator -> parameter of the object it starts holding. Used only for operators that also
+have an `approach_params` entry: their primitive carries that object to `approach_height`
+above its resting point on the approached support (`ScriptedApproach(held=...)`)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,10 @@ class ExecutionConfig:
     """TCP height above the approached object (m; paper: 0.04)."""
     approach_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_APPROACH_PARAMS))
     """Operator -> index of the parameter whose object is approached."""
+    carry_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_CARRY_PARAMS))
+    """Operator -> index of the parameter it holds at the start; an operator in both tables gets
+    a carrying primitive (the paper's "placement position of interest"; always the scripted
+    waypoints, as the OMPL collision model has no geometry for an object in the hand)."""
     search: str = "astar"
     heuristic: str = "hmax"
 
@@ -123,34 +134,41 @@ def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperat
     return plan_task(env.task(i), env.operators, search=cfg.search, heuristic=cfg.heuristic).plan
 
 
+def build_approach(cfg: ExecutionConfig, operator: str) -> Any | None:
+    """The transition primitive `cfg` gives lifted operator `operator` (None: it has none)."""
+    param = cfg.approach_params.get(operator)
+    if cfg.approach == "none" or param is None:
+        return None
+    held = cfg.carry_params.get(operator)
+    if held is not None:
+        return ScriptedApproach(cfg.approach_height, param, held=held)
+    if cfg.approach == "motion":
+        from league_ms.envs.skill_env import MotionApproach
+
+        return MotionApproach(cfg.approach_height, param)
+    return ScriptedApproach(cfg.approach_height, param)
+
+
 class _Approaches:
     """The transition primitive per operator (built once per env, as they cache per env)."""
 
     def __init__(self, cfg: ExecutionConfig) -> None:
         self.cfg = cfg
-        self._by_param: dict[int, Any] = {}
+        self._by_operator: dict[str, Any] = {}
 
     def __call__(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> None:
         if self.cfg.approach == "none":
             return
         lifted = env._op_lifted[op_ids]
         for li, op in enumerate(env.operators):
-            param = self.cfg.approach_params.get(op.name)
             group = mask & (lifted == li)
-            if param is None or not bool(group.any()):
+            if not bool(group.any()):
                 continue
-            self._primitive(param, op.name)(env, op_ids, group)
-
-    def _primitive(self, param: int, operator: str) -> Any:
-        key = (param, operator)
-        if key not in self._by_param:
-            if self.cfg.approach == "motion":
-                from league_ms.envs.skill_env import MotionApproach
-
-                self._by_param[key] = MotionApproach(self.cfg.approach_height, param)
-            else:
-                self._by_param[key] = ScriptedApproach(self.cfg.approach_height, param)
-        return self._by_param[key]
+            if op.name not in self._by_operator:
+                self._by_operator[op.name] = build_approach(self.cfg, op.name)
+            primitive = self._by_operator[op.name]
+            if primitive is not None:
+                primitive(env, op_ids, group)
 
 
 def try_solve_task(

@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from league_ms.league.execution import ExecutionConfig
+from league_ms.league.execution import ExecutionConfig, build_approach
 from league_ms.league.skills import SkillPolicy
 from league_ms.real.recording import record_trajectory
 from league_ms.real.trajectory import JointTrajectory
@@ -53,20 +53,12 @@ class SimSkillRunner:
             raise ValueError(f"SimSkillRunner drives one env, got num_envs={self.env.num_envs}")
         self.skills = dict(skills)
         self.config = config or ExecutionConfig()
-        self._approaches: dict[tuple[str, int], Any] = {}
+        self._approaches: dict[str, Any] = {}
 
     def _approach(self, op: GroundOperator) -> Any:
-        cfg = self.config
-        param = cfg.approach_params.get(op.name)
-        if cfg.approach == "none" or param is None:
-            return None
-        key = (op.name, param)
-        if key not in self._approaches:
-            from league_ms.envs.skill_env import MotionApproach, ScriptedApproach
-
-            cls = MotionApproach if cfg.approach == "motion" else ScriptedApproach
-            self._approaches[key] = cls(cfg.approach_height, param)
-        return self._approaches[key]
+        if op.name not in self._approaches:
+            self._approaches[op.name] = build_approach(self.config, op.name)
+        return self._approaches[op.name]
 
     def run(self, op: GroundOperator, **meta: Any) -> SkillRun:
         env, cfg = self.env, self.config
