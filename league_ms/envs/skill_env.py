@@ -126,8 +126,8 @@ class SkillEnvConfig:
     approach_held: int | None = None
     """The parameter of the object the gripper holds at the start (Place's ?c = 0), or None.
     Set, the approach carries it to `approach_height` above its resting point on parameter
-    `approach_param`'s support, always with the scripted waypoints (`ScriptedApproach(held=)`):
-    the OMPL collision model has no geometry for an object in the hand."""
+    `approach_param`'s support, always with the scripted waypoints (`ScriptedApproach(held=)`;
+    the OMPL primitive is not wired to placement goals yet)."""
     action_bound: tuple[float, float, float, float, float] = (0.25, 0.25, 0.25, 0.5, 1.0)
     """Per-channel bound b of the skill's action box [-b, b] inside the 5-DoF box [-1, 1].
 

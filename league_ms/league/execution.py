@@ -71,8 +71,9 @@ class ExecutionConfig:
     """Operator -> index of the parameter whose object is approached."""
     carry_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_CARRY_PARAMS))
     """Operator -> index of the parameter it holds at the start; an operator in both tables gets
-    a carrying primitive (the paper's "placement position of interest"; always the scripted
-    waypoints, as the OMPL collision model has no geometry for an object in the hand)."""
+    a carrying primitive (the paper's "placement position of interest"). It is always the
+    scripted waypoints: the OMPL primitive can model a held object (`approach_requests(held=)`)
+    but is not wired to placement goals yet."""
     search: str = "astar"
     heuristic: str = "hmax"
 

@@ -110,5 +110,8 @@ def test_skill_envs_get_the_execution_verify_and_the_pool_sampling() -> None:
     skill = _skill_env_config(cfg, "Place")
     assert (skill.sampling, skill.verify) == ("balanced", cfg.execution.verify)
     assert skill.horizon == cfg.execution.horizon
+    # StackAtTarget's Place carries its cube (parameter 0) above the support (parameter 1)
+    assert (skill.approach_param, skill.approach_held) == (1, 0)
+    assert _skill_env_config(cfg, "Pick").approach_held is None
     with pytest.raises(ConfigError, match="pool_sampling"):
         load_league_config("StackAtTarget-v0", None, ("curriculum.pool_sampling=rare",))

@@ -74,3 +74,63 @@ def test_motion_planned_approach_then_skills_reach_the_goal(env) -> None:
     result = try_solve_task(env, scripted_skills(env), cfg)
     assert bool(result.success[0]) and float(result.progress[0]) == pytest.approx(1.0)
     assert [a.operator for a in result.attempts] == ["Pick", "Place", "Pick", "Place"]
+
+
+class _StartProbe:
+    """Wraps a skill and records, whenever it starts, the scene the transition primitive left."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.starts = inner, []
+
+    def reset(self, env, mask) -> None:
+        s = env.step_state()
+        self.starts.append((s.pose[0].clone(), s.tcp[0].clone(), s.grasped[0].clone()))
+        self.inner.reset(env, mask)
+
+    def act(self, env, op_ids, mask):
+        return self.inner.act(env, op_ids, mask)
+
+
+def _place_starts(env, cfg: ExecutionConfig):
+    env.reset(seed=0)  # plan: Pick(cube1, table), Place(cube1, target), Pick(cube2, ...), Place
+    skills = scripted_skills(env)
+    probe = skills["Place"] = _StartProbe(skills["Place"])
+    result = try_solve_task(env, skills, cfg)
+    assert bool(result.success[0]), [str(a.ground_op) for a in result.attempts]
+    places = [a.ground_op for a in result.attempts if a.operator == "Place"]
+    return list(zip(places, probe.starts, strict=True))
+
+
+def test_place_approach_carries_the_held_cube_above_its_resting_point(env) -> None:
+    """Paper: the primitive goes 0.04 m above the *placement position*; for Place that is where
+    the held cube would rest on ?s (target centre, cube top), its bottom 0.04 m above it."""
+    h, height = env.config.cube_half_size, 0.04
+    cfg = ExecutionConfig(horizon=150, approach_params={"Pick": 0, "Place": 1})
+    starts = _place_starts(env, cfg)
+    assert [str(op) for op, _ in starts] == ["Place(cube1, target)", "Place(cube2, cube1)"]
+    for op, (pose, _tcp, grasped) in starts:
+        cube, sup = (env.object_index[o.name] for o in op.objects)
+        assert bool(grasped[cube]), f"{op}: the cube is still in the hand"
+        rest_z = h if op.objects[1].name == "target" else pose[sup, 2] + 2 * h
+        assert float((pose[cube, :2] - pose[sup, :2]).norm()) < 0.01, op
+        assert float(pose[cube, 2] - rest_z) == pytest.approx(height, abs=0.006), op
+
+
+def test_without_a_place_approach_place_starts_where_pick_ended(env) -> None:
+    cfg = ExecutionConfig(horizon=150)  # the default table: Place has no primitive
+    assert "Place" not in cfg.approach_params
+    for op, (pose, _tcp, _grasped) in _place_starts(env, cfg):
+        cube, sup = (env.object_index[o.name] for o in op.objects)
+        assert float((pose[cube, :2] - pose[sup, :2]).norm()) > 0.05, op
+
+
+def test_build_approach_carries_with_waypoints_even_under_motion() -> None:
+    from league_ms.envs.skill_env import ScriptedApproach
+    from league_ms.league.execution import build_approach
+
+    cfg = ExecutionConfig(approach="motion", approach_params={"Pick": 0, "Place": 1})
+    carry = build_approach(cfg, "Place")
+    assert isinstance(carry, ScriptedApproach) and (carry.param, carry.held) == (1, 0)
+    assert build_approach(ExecutionConfig(), "Place") is None
+    assert build_approach(ExecutionConfig(approach="none"), "Pick") is None
+    assert build_approach(ExecutionConfig(), "Pick").held is None
