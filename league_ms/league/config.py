@@ -36,6 +36,11 @@ class CurriculumConfig:
     """How R_psi feeds the learner (league_ms.envs.skill_env.RewardMode)."""
     scripted: tuple[str, ...] = ()
     """Operators executed by the task's scripted skills and never trained (tests, ablations)."""
+    frozen: tuple[str, ...] = ()
+    """Operators whose skills, loaded from `init_skills`, are executed but never trained (their
+    failures are still counted). Why: with --init-skills the replay buffers start empty, so a
+    skill retrained from a handful of failure states forgets the rest (measured: the shipped
+    Pick fell from 1.0 to 0.32 proficiency after one round trained from one failure state)."""
     full_state: bool = False
     """Skills observe every object instead of EXTRACT(x, op) (the Symb+RL ablation)."""
 
@@ -49,6 +54,9 @@ class CurriculumConfig:
             )
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
+        both = sorted(set(self.frozen) & set(self.scripted))
+        if both:
+            raise ValueError(f"frozen and scripted both list {both}: a skill is one or the other")
 
 
 @dataclass(frozen=True)

@@ -85,6 +85,11 @@ def init_learners(
             continue
         if library is not None and op.name in library:
             state.learners[op.name] = library.load(op, extract.layout, env.device).learner
+        elif op.name in cfg.curriculum.frozen:
+            where = f"init_skills {cfg.init_skills}" if cfg.init_skills else "no init_skills"
+            raise ValueError(
+                f"curriculum.frozen lists {op.name}, but {where} has no {op.name} skill to keep"
+            )
         else:
             sac_cfg = replace(cfg.sac, seed=cfg.sac.seed + cfg.seed * 1000 + len(extracts))
             # the policy acts inside the SkillEnv's action bounds, as every skill learner does
@@ -293,7 +298,7 @@ def run_curriculum(
             state.converged = state.converged_streak >= cur.converge_rounds
             # -- train every skill that failed at least once, from its failure states
             trained: list[str] = []
-            for op in sorted({f.operator for f in failures} - set(cur.scripted)):
+            for op in sorted({f.operator for f in failures} - set(cur.scripted) - set(cur.frozen)):
                 pool = state.pools.setdefault(
                     op, StartStatePool.for_env(env, op, max_size=cur.pool_size)
                 )
