@@ -79,6 +79,34 @@ def test_resume_continues_without_gap_or_repeat(first_round) -> None:
     assert resumed.learners["Pick"].env_steps == 2 * TINY.curriculum.train_steps
 
 
+def test_frozen_skills_run_but_are_never_trained(first_round, tmp_path) -> None:
+    run, _ = first_round
+    frozen = replace(
+        TINY,
+        init_skills=str(run.path / "skills"),
+        curriculum=replace(TINY.curriculum, frozen=("Pick",)),
+        eval=EvalConfig(every_rounds=0),
+    )
+    loaded = SkillLibrary(run.path / "skills").load("Pick", None).learner.actor.state_dict()
+    run2 = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(frozen))
+    state = run_curriculum(frozen, run2, progress=False)
+    (rnd,) = run2.metrics()
+    assert rnd["failures"] == {"Pick": 1} and rnd["trained"] == []
+    assert "Pick" not in state.pools  # its failure is counted, not kept for training
+    after = SkillLibrary(run2.path / "skills").load("Pick", None).learner.actor.state_dict()
+    assert loaded.keys() == after.keys()
+    assert all(bool((loaded[k] == after[k]).all()) for k in loaded)
+
+
+def test_frozen_needs_a_loaded_skill_and_is_not_scripted(tmp_path) -> None:
+    cfg = replace(TINY, curriculum=replace(TINY.curriculum, scripted=(), frozen=("Pick",)))
+    run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(cfg))
+    with pytest.raises(ValueError, match=r"frozen lists Pick.*no init_skills"):
+        run_curriculum(cfg, run, progress=False)
+    with pytest.raises(ValueError, match="frozen and scripted both list"):
+        CurriculumConfig(scripted=("Place",), frozen=("Place",))
+
+
 def test_corrupt_checkpoint_is_refused(tmp_path) -> None:
     run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(TINY))
     run.checkpoint_dir.mkdir()
