@@ -14,9 +14,11 @@ execution:
   approach_height: 0.04
   approach_params:
     Pick: 0
-    Pull: 0
-    Push: 0
-    CloseLid: 0
+    Place: 1
+  carry_params:
+    Place: 0
+    Insert: 0
+    InsertHolder: 0
   search: astar
   heuristic: hmax
 curriculum:
@@ -26,11 +28,13 @@ curriculum:
   budget_steps: 200000
   converge_rounds: 1
   pool_size: 2000
-  pool_sampling: balanced
+  pool_sampling: uniform
   workers: 2
   asynchronous: true
   reward_mode: absorbing
   scripted: []
+  frozen:
+  - Pick
   full_state: false
 sac:
   hidden:
