@@ -424,11 +424,13 @@ class ScriptedApproach:
 
     def _skill(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> WaypointSkill:
         key = id(env)
-        if key not in self._skills and self.held is not None:
+        if key in self._skills:
+            return self._skills[key]
+        if self.held is not None:
             self._skills[key] = _CarryWaypoints(
                 env, self.param, self.held, self.height, self.config
             )
-        if key not in self._skills:
+        else:
             period = self.yaw_period
             if period is None:
                 name = env.ground_operators[int(op_ids[0])].name

@@ -36,7 +36,12 @@ from league_ms.envs.skill_env import (
 from league_ms.envs.start_pool import StartStatePool
 from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import evaluate_goal, skill_proficiency
-from league_ms.league.execution import ExecutionResult, _Approaches, try_solve_task
+from league_ms.league.execution import (
+    ExecutionResult,
+    _Approaches,
+    approach_settings,
+    try_solve_task,
+)
 from league_ms.league.runs import RunDir, RunError
 from league_ms.league.skills import LearnedSkill, ScriptedSkill, SkillPolicy
 from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
@@ -114,17 +119,12 @@ def skill_policies(env: LeagueTaskEnv, cfg: LeagueConfig, state: CurriculumState
 
 def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
     ex = cfg.execution
-    param = ex.approach_params.get(operator)
-    approach = ex.approach if (param is not None and ex.approach != "none") else "none"
     return SkillEnvConfig(
         operator=operator,
         horizon=ex.horizon,
         reward_mode=cfg.curriculum.reward_mode,
         full_state=cfg.curriculum.full_state,
-        approach=approach,
-        approach_height=ex.approach_height,
-        approach_param=param or 0,
-        approach_held=ex.carry_params.get(operator) if approach != "none" else None,
+        **approach_settings(ex, operator),
         verify=ex.verify,
         sampling=cfg.curriculum.pool_sampling,
     )

@@ -31,7 +31,7 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
-from league_ms.envs.skill_env import ScriptedApproach, gripper_hold_action
+from league_ms.envs.skill_env import SkillEnvConfig, gripper_hold_action, make_approach
 from league_ms.envs.start_pool import _tree_map
 from league_ms.league.skills import SkillPolicy
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
@@ -135,19 +135,22 @@ def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperat
     return plan_task(env.task(i), env.operators, search=cfg.search, heuristic=cfg.heuristic).plan
 
 
-def build_approach(cfg: ExecutionConfig, operator: str) -> Any | None:
-    """The transition primitive `cfg` gives lifted operator `operator` (None: it has none)."""
+def approach_settings(cfg: ExecutionConfig, operator: str) -> dict[str, Any]:
+    """The `SkillEnvConfig` approach fields that `cfg` gives lifted operator `operator`."""
     param = cfg.approach_params.get(operator)
-    if cfg.approach == "none" or param is None:
-        return None
-    held = cfg.carry_params.get(operator)
-    if held is not None:
-        return ScriptedApproach(cfg.approach_height, param, held=held)
-    if cfg.approach == "motion":
-        from league_ms.envs.skill_env import MotionApproach
+    approach = cfg.approach if param is not None else "none"
+    return {
+        "approach": approach,
+        "approach_height": cfg.approach_height,
+        "approach_param": param or 0,
+        "approach_held": cfg.carry_params.get(operator) if approach != "none" else None,
+    }
 
-        return MotionApproach(cfg.approach_height, param)
-    return ScriptedApproach(cfg.approach_height, param)
+
+def build_approach(cfg: ExecutionConfig, operator: str) -> Any | None:
+    """The transition primitive `cfg` gives lifted operator `operator` (None: it has none);
+    the same one a SkillEnv of that operator runs at reset (`make_approach`)."""
+    return make_approach(SkillEnvConfig(operator=operator, **approach_settings(cfg, operator)))
 
 
 class _Approaches:
