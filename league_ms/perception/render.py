@@ -61,8 +61,8 @@ class TagScene:
         self.tag_source = tag_source
         self.scene = sapien.Scene()
         s = self.style
-        self.scene.set_ambient_light([s.ambient] * 3)
-        self.scene.add_directional_light(list(s.light_direction), [s.light_intensity] * 3)
+        self._light = None
+        self.set_lighting(s.ambient, s.light_direction, s.light_intensity)
         self._bodies: dict[str, object] = {}
         self._cameras: dict[str, tuple[object, object]] = {}
         self._textures: dict[int, object] = {}
@@ -74,6 +74,21 @@ class TagScene:
                 (),
                 make_transform(np.eye(3), [0.0, 0.0, -s.table_half_size[2]]),
             )
+
+    def set_lighting(
+        self,
+        ambient: float,
+        direction: Sequence[float],
+        intensity: float,
+        shadow: bool = False,
+    ) -> None:
+        """Replace the ambient and the one directional light (benchmarks vary them per scene)."""
+        self.scene.set_ambient_light([float(ambient)] * 3)
+        if self._light is not None:
+            self.scene.remove_light(self._light)
+        self._light = self.scene.add_directional_light(
+            [float(v) for v in direction], [float(intensity)] * 3, shadow=shadow
+        )
 
     # ------------------------------------------------------------------ bodies
     def _texture(self, tag_id: int):
