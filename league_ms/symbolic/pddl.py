@@ -1,16 +1,24 @@
-"""Read and write PDDL (`:strips` + `:typing`) domains and problems as league_ms symbolic structs.
+"""Read and write PDDL domains and problems as league_ms symbolic structs.
 
 A task's predicates and operators are defined once, in a PDDL file (DESIGN rule 3); this module
 turns that file into `Predicate` / `LiftedOperator` / `GroundAtom` values and back. Every syntax
 or semantic error raises `PDDLError` naming the file, line and column of the offending token, so a
 typo in a domain file is found at load time and not as a puzzling planner failure.
 
-Supported: `:requirements` (`:strips`, `:typing`), `:types` with `- parent` (the root `object`
-is implicit), `:constants`, `:predicates`, `:action` with `:parameters`, `:precondition` (an
-`and` of atoms, one atom, or `()`) and `:effect` (atoms and `(not atom)`); problems with
-`:objects`, `:init` and `:goal`. Keywords and names are case-insensitive (names keep the
-spelling of their declaration). Action semantics map to the paper's operator tuple:
-PAR = `:parameters`, PRE = precondition atoms, EFF+ = positive effects, EFF- = negated effects.
+Supported requirements: `:strips`, `:typing`, `:equality` and `:negative-preconditions`; any
+other requirement, section or connective is refused in one line that names it. That covers
+`:types` with `- parent` (the root `object` is implicit) and `(either t1 t2)` for parameters and
+predicate arguments, `:constants` (also inside action bodies and goals), `:predicates`,
+`:action` with `:parameters`, `:precondition` (an `and` of literals, one literal, or `()`; a
+literal is an atom, `(not atom)`, `(= t1 t2)` or `(not (= t1 t2))`) and `:effect` (atoms and
+`(not atom)`); problems with `:objects`, `:init` and `:goal` (an `and` of atoms, and of negated
+atoms with `:negative-preconditions`). Negative literals need `:negative-preconditions` and `=`
+needs `:equality` declared. Keywords and names are case-insensitive (names keep the spelling of
+their declaration). Action semantics map to the paper's operator tuple: PAR = `:parameters`,
+PRE = positive precondition atoms, EFF+ = positive effects, EFF- = negated effects; negated
+precondition atoms and (in)equalities are the operator's `negative_preconditions`,
+`equalities` and `inequalities`. Two parameters may be bound to one object unless the action
+says `(not (= ?a ?b))`.
 """
 
 from __future__ import annotations
@@ -22,12 +30,15 @@ from pathlib import Path
 
 from league_ms.symbolic.structs import (
     ROOT_TYPE_NAME,
+    ArgType,
+    EitherType,
     GroundAtom,
     LiftedAtom,
     LiftedOperator,
     Object,
     Predicate,
     Task,
+    Term,
     Type,
     Variable,
 )
@@ -37,7 +48,7 @@ ROOT_TYPE = ROOT_TYPE_NAME
 `- object`) get no parent at all, so they equal hand-built top-level types such as `Type("peg")`;
 `Type.is_subtype_of` treats the parentless `object` as everyone's supertype."""
 
-SUPPORTED_REQUIREMENTS = (":strips", ":typing")
+SUPPORTED_REQUIREMENTS = (":strips", ":typing", ":equality", ":negative-preconditions")
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
 
@@ -67,6 +78,9 @@ class Domain:
     operators: dict[str, LiftedOperator]
     constants: dict[str, Object] = field(default_factory=dict)
     """Domain-level objects, visible in every problem of the domain."""
+    requirements: tuple[str, ...] = field(default=(), compare=False)
+    """The declared requirements, lower case, in declaration order (`()`: plain `:strips`).
+    Not part of equality: the operators say what a domain means."""
 
 
 @dataclass(frozen=True)
@@ -80,12 +94,14 @@ class Problem:
     goal: frozenset[GroundAtom]
     constants: dict[str, Object] = field(default_factory=dict)
     """The domain's constants (not written back by `write_problem`; they live in the domain)."""
+    negative_goal: frozenset[GroundAtom] = frozenset()
+    """Goal atoms that must be false (`(not ...)` in the goal)."""
 
     @property
     def task(self) -> Task:
         """The planning task: problem objects plus domain constants, init and goal."""
         objects = frozenset(self.objects.values()) | frozenset(self.constants.values())
-        return Task(objects, self.init, self.goal)
+        return Task(objects, self.init, self.goal, self.negative_goal)
 
 
 # --------------------------------------------------------------------------------------------
@@ -227,10 +243,13 @@ class _Reader:
         return node
 
     def typed_list(
-        self, items: Sequence[_Node], what: str, *, variables: bool
-    ) -> list[tuple[_Token, _Token | None]]:
-        """`a b - t c` -> [(a, t), (b, t), (c, None)]; None means the root type."""
-        out: list[tuple[_Token, _Token | None]] = []
+        self, items: Sequence[_Node], what: str, *, variables: bool, either: bool = False
+    ) -> list[tuple[_Token, _Node | None]]:
+        """`a b - t c` -> [(a, t), (b, t), (c, None)]; None means the root type.
+
+        With `either`, a type may be `(either t1 t2 ...)` (returned as its list node).
+        """
+        out: list[tuple[_Token, _Node | None]] = []
         pending: list[_Token] = []
         i = 0
         while i < len(items):
@@ -241,12 +260,24 @@ class _Reader:
                 if i + 1 >= len(items):
                     raise self.error(node, f"'-' without a type after it in the {what} list")
                 type_node = items[i + 1]
+                type_tok: _Node
                 if isinstance(type_node, _List):
                     head = type_node.items[0] if type_node.items else None
-                    if isinstance(head, _Token) and head.lower == "either":
-                        raise self.error(type_node, "(either ...) types are not supported")
-                    raise self.error(type_node, "expected a type name after '-'")
-                type_tok = self.name(type_node, "type")
+                    if not (isinstance(head, _Token) and head.lower == "either"):
+                        raise self.error(type_node, "expected a type name after '-'")
+                    if not either:
+                        raise self.error(
+                            type_node,
+                            f"(either ...) is not supported in a {what} list (only for "
+                            "parameters and predicate arguments)",
+                        )
+                    if len(type_node.items) < 2:
+                        raise self.error(type_node, "(either ...) needs at least one type")
+                    for member in type_node.items[1:]:
+                        self.name(member, "type")
+                    type_tok = type_node
+                else:
+                    type_tok = self.name(type_node, "type")
                 out.extend((p, type_tok) for p in pending)
                 pending = []
                 i += 2
@@ -290,6 +321,7 @@ class _DomainParser:
         self.types: dict[str, Type] = {}  # lower-case name -> Type
         self.predicates: dict[str, Predicate] = {}  # lower-case name -> Predicate
         self.constants: dict[str, Object] = {}  # lower-case name -> Object
+        self.declared: list[str] = []  # requirements, lower case
 
     def parse(self) -> Domain:
         _, name_tok, sections = self.r.define("domain")
@@ -308,7 +340,7 @@ class _DomainParser:
             for tok, type_tok in self.r.typed_list(sec.items[1:], "constant", variables=False):
                 if tok.lower in self.constants:
                     raise self.r.error(tok, f"constant {tok.text!r} is declared twice")
-                self.constants[tok.lower] = Object(tok.text, self.type_of(type_tok))
+                self.constants[tok.lower] = Object(tok.text, self.plain_type(type_tok))  # type: ignore[arg-type]
         for sec in by_key.get(":predicates", []):
             self.predicate_section(sec)
         operators: dict[str, LiftedOperator] = {}
@@ -323,6 +355,7 @@ class _DomainParser:
             predicates={p.name: p for p in self.predicates.values()},
             operators=operators,
             constants={o.name: o for o in self.constants.values()},
+            requirements=tuple(self.declared),
         )
 
     def requirements(self, sec: _List) -> None:
@@ -335,6 +368,14 @@ class _DomainParser:
                     f"unsupported requirement {node.text!r} "
                     f"(supported: {', '.join(SUPPORTED_REQUIREMENTS)})",
                 )
+            if node.lower not in self.declared:
+                self.declared.append(node.lower)
+
+    def require(self, node: _Node, requirement: str, what: str) -> None:
+        if requirement not in self.declared:
+            raise self.r.error(
+                node, f"{what} need the {requirement} requirement (add it to :requirements)"
+            )
 
     def type_section(self, sec: _List) -> None:
         """Types may name a parent declared later in the list; resolve after reading it all."""
@@ -375,7 +416,18 @@ class _DomainParser:
         root = self.types[ROOT_TYPE]
         self.types = {ROOT_TYPE: root, **{key: self.types[key] for key in parent_of}}
 
-    def type_of(self, tok: _Token | None) -> Type:
+    def type_of(self, tok: _Node | None) -> ArgType:
+        if isinstance(tok, _List):
+            members = []
+            for m in tok.items[1:]:
+                t = self.plain_type(m)  # type: ignore[arg-type]
+                if t in members:
+                    raise self.r.error(m, f"(either ...) names type {t.name!r} twice")
+                members.append(t)
+            return EitherType(tuple(members))
+        return self.plain_type(tok)
+
+    def plain_type(self, tok: _Token | None) -> Type:
         if tok is None:
             return self.types[ROOT_TYPE]
         t = self.types.get(tok.lower)
@@ -390,7 +442,9 @@ class _DomainParser:
             name = self.r.name(node.items[0], "predicate")
             if name.lower in self.predicates:
                 raise self.r.error(name, f"predicate {name.text!r} is declared twice")
-            args = self.r.typed_list(node.items[1:], "predicate argument", variables=True)
+            args = self.r.typed_list(
+                node.items[1:], "predicate argument", variables=True, either=True
+            )
             types = tuple(self.type_of(t) for _, t in args)
             self.predicates[name.lower] = Predicate(name.text, types)
 
@@ -421,88 +475,110 @@ class _DomainParser:
             plist = parts[":parameters"]
             if not isinstance(plist, _List):
                 raise self.r.error(plist, f"action {name.text}: :parameters must be a list")
-            for tok, type_tok in self.r.typed_list(plist.items, "parameter", variables=True):
+            for tok, type_tok in self.r.typed_list(
+                plist.items, "parameter", variables=True, either=True
+            ):
                 if tok.lower in params:
                     raise self.r.error(
                         tok, f"action {name.text}: parameter {tok.text} is declared twice"
                     )
                 params[tok.lower] = Variable(tok.text, self.type_of(type_tok))
 
+        where = f"action {name.text}"
         pre: list[LiftedAtom] = []
+        neg: list[LiftedAtom] = []
+        equal: list[tuple[Term, Term]] = []
+        differ: list[tuple[Term, Term]] = []
         if ":precondition" in parts:
             for literal, negated in self.conjunction(
-                parts[":precondition"], f"action {name.text} precondition"
+                parts[":precondition"], f"{where} precondition"
             ):
+                if _is_word(literal.items[0], "="):
+                    self.require(literal.items[0], ":equality", "equality (= ...) preconditions")
+                    pair = self.equation(literal, params, name.text)
+                    (equal if negated is None else differ).append(pair)
+                    continue
                 if negated is not None:
-                    raise self.r.error(
-                        negated,
-                        f"action {name.text}: negative preconditions (not ...) are not supported",
+                    self.require(
+                        negated, ":negative-preconditions", "negative preconditions (not ...)"
                     )
-                pre.append(self.lifted_atom(literal, params, name.text))
+                atom = self.lifted_atom(literal, params, name.text)
+                (pre if negated is None else neg).append(atom)
         add: list[LiftedAtom] = []
         delete: list[LiftedAtom] = []
         if ":effect" in parts:
-            for literal, negated in self.conjunction(
-                parts[":effect"], f"action {name.text} effect"
-            ):
+            for literal, negated in self.conjunction(parts[":effect"], f"{where} effect"):
+                if _is_word(literal.items[0], "="):
+                    raise self.r.error(literal.items[0], f"{where} effect: (= ...) is no effect")
                 target = add if negated is None else delete
                 target.append(self.lifted_atom(literal, params, name.text))
         op = LiftedOperator(
-            name.text, tuple(params.values()), frozenset(pre), frozenset(add), frozenset(delete)
+            name.text,
+            tuple(params.values()),
+            frozenset(pre),
+            frozenset(add),
+            frozenset(delete),
+            negative_preconditions=frozenset(neg),
+            equalities=frozenset(equal),
+            inequalities=frozenset(differ),
         )
         return op, name
 
     def conjunction(self, node: _Node, where: str) -> list[tuple[_List, _Token | None]]:
-        """`()`, `(and l1 l2 ...)` or one literal -> [(atom, its `not` token or None)]."""
+        """`()`, `(and l1 l2 ...)` (nested ands flattened) or one literal -> [(atom, its `not`
+        token or None)]."""
         if not isinstance(node, _List):
             raise self.r.error(node, f"{where}: expected an atom or (and ...), got {node.text!r}")
         if not node.items:
             return []
-        head = node.items[0]
-        literals: Sequence[_Node] = node.items[1:] if _is_word(head, "and") else (node,)
-        out: list[tuple[_List, _Token | None]] = []
-        for lit in literals:
-            out.append(self.literal(lit, where))
-        return out
+        if _is_word(node.items[0], "and"):
+            out: list[tuple[_List, _Token | None]] = []
+            for lit in node.items[1:]:
+                if isinstance(lit, _List) and lit.items and _is_word(lit.items[0], "and"):
+                    out += self.conjunction(lit, where)
+                else:
+                    out.append(self.literal(lit, where))
+            return out
+        return [self.literal(node, where)]
 
     def literal(self, node: _Node, where: str) -> tuple[_List, _Token | None]:
-        if not isinstance(node, _List) or not node.items:
-            raise self.r.error(node, f"{where}: expected an atom such as (HandEmpty)")
-        head = node.items[0]
-        if isinstance(head, _Token) and head.lower == "not":
-            if len(node.items) != 2 or not isinstance(node.items[1], _List):
-                raise self.r.error(node, f"{where}: expected (not (ATOM ...))")
-            inner = node.items[1]
-            if not inner.items or _is_word(inner.items[0], "not"):
-                raise self.r.error(inner, f"{where}: expected an atom inside (not ...)")
-            _reject_connective(self.r, inner, where)
-            return inner, head
-        _reject_connective(self.r, node, where)
-        return node, None
+        return _literal(self.r, node, where)
 
-    def lifted_atom(self, node: _List, params: dict[str, Variable], action: str) -> LiftedAtom:
-        pred = self.predicate(node)
-        args: list[Variable] = []
-        for arg in node.items[1:]:
-            if not isinstance(arg, _Token):
-                raise self.r.error(arg, f"action {action}: expected a variable, got a list")
-            if not arg.text.startswith("?"):
-                raise self.r.error(
-                    arg,
-                    f"action {action}: {arg.text!r} is not a variable (constants in action "
-                    "bodies are not supported)",
-                )
+    def term(self, arg: _Node, params: dict[str, Variable], action: str) -> Term:
+        """`?x` (a parameter) or a constant of the domain."""
+        if not isinstance(arg, _Token):
+            raise self.r.error(arg, f"action {action}: expected a variable or constant, got a list")
+        if arg.text.startswith("?"):
             var = params.get(arg.lower)
             if var is None:
                 known = ", ".join(v.name for v in params.values()) or "none"
                 raise self.r.error(
                     arg, f"undefined variable {arg.text} in action {action} (parameters: {known})"
                 )
-            args.append(var)
+            return var
+        const = self.constants.get(arg.lower)
+        if const is None:
+            known = ", ".join(o.name for o in self.constants.values()) or "none"
+            raise self.r.error(
+                arg,
+                f"action {action}: {arg.text!r} is neither a variable nor a constant of the "
+                f"domain (constants: {known})",
+            )
+        return const
+
+    def equation(self, node: _List, params: dict[str, Variable], action: str) -> tuple[Term, Term]:
+        if len(node.items) != 3:
+            raise self.r.error(node, f"action {action}: expected (= t1 t2), two terms")
+        return self.term(node.items[1], params, action), self.term(node.items[2], params, action)
+
+    def lifted_atom(self, node: _List, params: dict[str, Variable], action: str) -> LiftedAtom:
+        pred = self.predicate(node)
+        terms = [self.term(arg, params, action) for arg in node.items[1:]]
         self.check_args(
-            pred, [(a, v.type, v.name) for a, v in zip(node.items[1:], args, strict=True)]
+            pred,
+            [(a, t.type, t.name) for a, t in zip(node.items[1:], terms, strict=True)],
         )
-        return LiftedAtom(pred, tuple(args))
+        return LiftedAtom(pred, tuple(terms))
 
     def predicate(self, node: _List) -> Predicate:
         head = node.items[0]
@@ -518,7 +594,7 @@ class _DomainParser:
             )
         return pred
 
-    def check_args(self, pred: Predicate, args: Sequence[tuple[_Node, Type, str]]) -> None:
+    def check_args(self, pred: Predicate, args: Sequence[tuple[_Node, ArgType, str]]) -> None:
         for (tok, t, label), want in zip(args, pred.types, strict=True):
             if not t.is_subtype_of(want):
                 raise self.r.error(
@@ -526,14 +602,37 @@ class _DomainParser:
                 )
 
 
+def _literal(reader: _Reader, node: _Node, where: str) -> tuple[_List, _Token | None]:
+    """An atom, `(= t1 t2)` or its negation -> (the inner list, the `not` token or None)."""
+    if not isinstance(node, _List) or not node.items:
+        raise reader.error(node, f"{where}: expected an atom such as (HandEmpty)")
+    head = node.items[0]
+    if isinstance(head, _Token) and head.lower == "not":
+        if len(node.items) != 2 or not isinstance(node.items[1], _List):
+            raise reader.error(node, f"{where}: expected (not (ATOM ...))")
+        inner = node.items[1]
+        if not inner.items or _is_word(inner.items[0], "not"):
+            raise reader.error(inner, f"{where}: expected an atom inside (not ...)")
+        _reject_connective(reader, inner, where)
+        return inner, head
+    _reject_connective(reader, node, where)
+    return node, None
+
+
 def _reject_connective(reader: _Reader, node: _List, where: str) -> None:
     head = node.items[0]
     if isinstance(head, _Token):
         word = head.lower
         if word in ("or", "imply", "forall", "exists", "when", "and"):
-            raise reader.error(head, f"{where}: '{head.text}' is not supported here (STRIPS only)")
-        if word == "=":
-            raise reader.error(head, f"{where}: equality (= ...) is not supported")
+            raise reader.error(
+                head,
+                f"{where}: '{head.text}' is not supported here (STRIPS with negative literals "
+                "and equality only)",
+            )
+        if word in ("increase", "decrease", "assign", "scale-up", "scale-down"):
+            raise reader.error(head, f"{where}: numeric effect '{head.text}' is not supported")
+        if word in ("<", ">", "<=", ">="):
+            raise reader.error(head, f"{where}: numeric comparison '{head.text}' is not supported")
 
 
 def parse_domain(text: str, file: str = "<string>") -> Domain:
@@ -587,7 +686,9 @@ def parse_problem(text: str, domain: Domain, file: str = "<string>") -> Problem:
             raise r.error(node, f"{where}: expected a ground atom such as (HandEmpty)")
         head = node.items[0]
         if isinstance(head, _Token) and head.lower == "not":
-            raise r.error(head, f"{where}: negative literals (not ...) are not supported")
+            raise r.error(head, f"{where}: negative literals (not ...) are not supported here")
+        if _is_word(head, "="):
+            raise r.error(head, f"{where}: equality (= ...) is not supported here")
         _reject_connective(r, node, where)
         if not isinstance(head, _Token):
             raise r.error(head, f"{where}: expected a predicate name, got a list")
@@ -628,21 +729,44 @@ def parse_problem(text: str, domain: Domain, file: str = "<string>") -> Problem:
     gnode = gsec.items[1]
     if not isinstance(gnode, _List):
         raise r.error(gnode, "expected (:goal ATOM) or (:goal (and ATOM ...))")
-    goal_nodes: Sequence[_Node]
-    if not gnode.items:
-        goal_nodes = ()
-    elif _is_word(gnode.items[0], "and"):
-        goal_nodes = gnode.items[1:]
-    else:
-        goal_nodes = (gnode,)
-    goal = frozenset(ground_atom(n, "goal") for n in goal_nodes)
+    goal: set[GroundAtom] = set()
+    negative_goal: set[GroundAtom] = set()
+
+    def goal_literals(node: _List) -> None:
+        if not node.items:
+            return
+        if _is_word(node.items[0], "and"):
+            for lit in node.items[1:]:
+                if isinstance(lit, _List) and lit.items and _is_word(lit.items[0], "and"):
+                    goal_literals(lit)
+                elif isinstance(lit, _List) and lit.items and _is_word(lit.items[0], "not"):
+                    negative_literal(lit)
+                else:
+                    goal.add(ground_atom(lit, "goal"))
+        elif _is_word(node.items[0], "not"):
+            negative_literal(node)
+        else:
+            goal.add(ground_atom(node, "goal"))
+
+    def negative_literal(node: _List) -> None:
+        inner, not_tok = _literal(r, node, "goal")
+        if ":negative-preconditions" not in domain.requirements:
+            raise r.error(
+                not_tok,  # type: ignore[arg-type]
+                "goal: negative literals (not ...) need the :negative-preconditions requirement "
+                "in the domain",
+            )
+        negative_goal.add(ground_atom(inner, "goal"))
+
+    goal_literals(gnode)
     return Problem(
         name=name_tok.text,
         domain_name=domain.name,
         objects={o.name: o for o in objects.values()},
         init=init,
-        goal=goal,
+        goal=frozenset(goal),
         constants=dict(domain.constants),
+        negative_goal=frozenset(negative_goal),
     )
 
 
@@ -655,11 +779,27 @@ def read_problem(path: str | Path, domain: Domain) -> Problem:
 
 
 def _lifted_key(atom: LiftedAtom) -> tuple[str, tuple[str, ...]]:
-    return atom.predicate.name, tuple(v.name for v in atom.variables)
+    return atom.predicate.name, tuple(t.name for t in atom.terms)
 
 
 def _lifted_str(atom: LiftedAtom) -> str:
-    return "(" + " ".join([atom.predicate.name, *(v.name for v in atom.variables)]) + ")"
+    return "(" + " ".join([atom.predicate.name, *(t.name for t in atom.terms)]) + ")"
+
+
+def _equation_strs(op: LiftedOperator) -> list[str]:
+    eqs = sorted(f"(= {x.name} {y.name})" for x, y in op.equalities)
+    return eqs + sorted(f"(not (= {x.name} {y.name}))" for x, y in op.inequalities)
+
+
+def _requirements(domain: Domain) -> list[str]:
+    """`:strips :typing` plus what the operators use or the domain declared, in a fixed order."""
+    used = {":strips", ":typing", *domain.requirements}
+    ops = domain.operators.values()
+    if any(op.equalities or op.inequalities for op in ops):
+        used.add(":equality")
+    if any(op.negative_preconditions for op in ops):
+        used.add(":negative-preconditions")
+    return [r for r in SUPPORTED_REQUIREMENTS if r in used]
 
 
 def _ground_str(atom: GroundAtom) -> str:
@@ -685,7 +825,11 @@ def _predicate_args(pred: Predicate) -> str:
     seen: dict[str, int] = {}
     parts = []
     for t in pred.types:
-        base = t.name.lower()
+        base = (
+            "_".join(m.name for m in t.members).lower()
+            if isinstance(t, EitherType)
+            else t.name.lower()
+        )
         if counts[t.name] > 1:
             seen[t.name] = seen.get(t.name, 0) + 1
             base = f"{base}{seen[t.name]}"
@@ -695,7 +839,10 @@ def _predicate_args(pred: Predicate) -> str:
 
 def write_domain(domain: Domain) -> str:
     """Domain as PDDL text; `parse_domain(write_domain(d)) == d`."""
-    out = [f"(define (domain {domain.name})", "  (:requirements :strips :typing)"]
+    out = [
+        f"(define (domain {domain.name})",
+        f"  (:requirements {' '.join(_requirements(domain))})",
+    ]
     types = [
         (t.name, t.parent.name if t.parent is not None else ROOT_TYPE)
         for t in domain.types.values()
@@ -717,7 +864,11 @@ def write_domain(domain: Domain) -> str:
     out.append("  )")
     for op in domain.operators.values():
         params = " ".join(f"{v.name} - {v.type.name}" for v in op.parameters)
-        pre = " ".join(_lifted_str(a) for a in sorted(op.preconditions, key=_lifted_key))
+        pre_parts = [_lifted_str(a) for a in sorted(op.preconditions, key=_lifted_key)]
+        pre_parts += [
+            f"(not {_lifted_str(a)})" for a in sorted(op.negative_preconditions, key=_lifted_key)
+        ]
+        pre = " ".join(pre_parts + _equation_strs(op))
         eff = [_lifted_str(a) for a in sorted(op.add_effects, key=_lifted_key)]
         eff += [f"(not {_lifted_str(a)})" for a in sorted(op.delete_effects, key=_lifted_key)]
         out += [
@@ -744,6 +895,7 @@ def write_problem(problem: Problem) -> str:
     out.append("  )")
     out.append("  (:goal (and")
     out += [f"    {_ground_str(a)}" for a in sorted(problem.goal)]
+    out += [f"    (not {_ground_str(a)})" for a in sorted(problem.negative_goal)]
     out.append("  ))")
     out.append(")")
     return "\n".join(out) + "\n"

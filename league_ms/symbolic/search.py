@@ -1,16 +1,19 @@
 """Task planning: ground a `Task` with lifted operators and search for a plan (paper Sec. III-A).
 
-Pipeline: `SearchTask.from_task` grounds the operators (`league_ms.symbolic.grounding.ground`),
-drops those that can never fire (delete-relaxed reachability from the initial state) or never
-matter (backward relevance from the goal), and compiles what is left into integer bitmasks: one
-bit per relevant atom, and per operator a precondition, add and keep (= not delete) mask. A state
-is then one Python int, a successor is `(s & keep) | add`, and states hash and compare in
-constant time. Both prunings keep every optimal plan, so A* stays optimal.
+Pipeline: `SearchTask.from_task` grounds the operators by delete-relaxed reachability
+(`league_ms.symbolic.grounding.ground_reachable`: only bindings whose preconditions can become
+true are instantiated), drops those that never matter (backward relevance from the goal), and
+compiles what is left into integer bitmasks: one bit per relevant atom, and per operator a
+precondition, negative-precondition, add and keep (= not delete) mask. A state is then one Python
+int, an operator applies when `s & pre == pre and not s & neg`, a successor is
+`(s & keep) | add`, and states hash and compare in constant time. Both prunings keep every
+optimal plan, so A* stays optimal.
 
 The searches are plain functions in the style `*_search(task, heuristic)`; `SEARCHES` and
 `HEURISTICS` name them for the CLI, and `plan_task` is the one-call convenience used by the CLI
-and the environments. Ties are broken deterministically (f, then h, then insertion order), so
-the same task always yields the same plan.
+and the environments: it returns the empty plan at once when the goal holds initially, and its
+time and memory limits cover grounding and search together. Ties are broken deterministically
+(f, then h, then insertion order), so the same task always yields the same plan.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from league_ms.symbolic.grounding import ground
+from league_ms.symbolic.grounding import Fact, Grounding, ground, ground_reachable
 from league_ms.symbolic.heuristics import (
     HEURISTICS,
     INF,
@@ -31,6 +34,7 @@ from league_ms.symbolic.heuristics import (
     h_ff,
     h_max,
 )
+from league_ms.symbolic.limits import Limits, PlanningFailure, PlanningTimeout
 from league_ms.symbolic.structs import GroundAtom, GroundOperator, LiftedOperator, Task
 
 __all__ = [
@@ -48,33 +52,6 @@ __all__ = [
     "h_max",
     "plan_task",
 ]
-
-
-class PlanningFailure(Exception):
-    """The task has no plan; `reason` says why (unreachable goal atom, exhausted search, ...)."""
-
-    def __init__(self, reason: str) -> None:
-        self.reason = reason
-        super().__init__(reason)
-
-
-class PlanningTimeout(Exception):
-    """The search hit its node or time limit before finding a plan or proving there is none."""
-
-    def __init__(
-        self, limit: str, value: float, expanded: int, generated: int, elapsed_s: float
-    ) -> None:
-        self.limit = limit
-        """'node limit' or 'time limit'."""
-        self.value = value
-        self.expanded = expanded
-        self.generated = generated
-        self.elapsed_s = elapsed_s
-        unit = " expansions" if limit == "node limit" else " s"
-        super().__init__(
-            f"{limit} of {value:g}{unit} reached after {expanded} expansions, {generated} "
-            f"generated states, {elapsed_s:.3f} s"
-        )
 
 
 @dataclass(frozen=True)
@@ -98,8 +75,9 @@ class SearchResult:
 class SearchTask:
     """A grounded STRIPS task compiled to bitmasks; build it with `SearchTask.from_task`.
 
-    Bit i of a state stands for `facts[i]`. Atoms that no kept operator needs and the goal does
-    not mention are not tracked: they can never change which operators apply.
+    Bit i of a state stands for `facts[i]`. Atoms that no kept operator needs (positively or
+    negatively) and the goal does not mention are not tracked: they can never change which
+    operators apply.
     """
 
     facts: tuple[GroundAtom, ...]
@@ -113,72 +91,87 @@ class SearchTask:
     pre_facts: tuple[tuple[int, ...], ...]
     add_facts: tuple[tuple[int, ...], ...]
     num_grounded: int
-    """Ground operators before pruning."""
+    """Ground operators before relevance pruning (the reachable ones, or all with prune=False)."""
     grounding_time_s: float
+    neg: tuple[int, ...] = ()
+    """Per operator: the bits that must be false for it to apply (negative preconditions)."""
+    negative_goal: int = 0
+    """Bits that must be false in a goal state."""
 
     @classmethod
     def from_task(
-        cls, task: Task, operators: Sequence[LiftedOperator], *, prune: bool = True
+        cls,
+        task: Task,
+        operators: Sequence[LiftedOperator],
+        *,
+        prune: bool = True,
+        limits: Limits | None = None,
     ) -> SearchTask:
-        """Ground, prune and compile; raises PlanningFailure when a goal atom is unreachable.
+        """Ground, prune and compile; raises PlanningFailure when a goal atom is unreachable
+        and PlanningTimeout when `limits` (time, memory) are hit while grounding.
 
-        `prune=False` keeps every ground operator and atom (used by tests to check the pruning).
+        `prune=False` grounds the full cross product (`ground`) and keeps every ground operator
+        and atom (used by tests to check the pruning).
         """
         t0 = time.perf_counter()
-        grounded = ground(task.objects, operators)
-        pres = [op.preconditions for op in grounded]
-        adds = [op.add_effects for op in grounded]
-        dels = [op.delete_effects for op in grounded]
-
-        reachable_ops, reached = _relaxed_reachable(task.init, pres, adds)
-        missing = sorted(task.goal - reached)
-        if missing:
-            achieved = set().union(*adds) if adds else set()
-            reasons = []
-            for atom in missing:
-                if atom in achieved:
-                    reasons.append(
-                        f"goal atom {atom} is unreachable from the initial state even "
-                        "ignoring delete effects"
-                    )
-                else:
-                    reasons.append(f"no operator achieves goal atom {atom}")
-            raise PlanningFailure("; ".join(reasons))
-
         if prune:
-            kept = _relevant(task.goal, reachable_ops, pres, adds)
-            facts_set = set(task.goal).union(*(pres[i] for i in kept))
+            g = ground_reachable(task, operators, limits)
+            _check_goal(g)
+            kept = _relevant(g)
+            facts_set: set[Fact] = set(g.goal) | set(g.negative_goal)
+            for i in kept:
+                facts_set.update(g.pre[i])
+                facts_set.update(g.neg[i])
+            facts_keys = sorted(facts_set, key=g.sort_key())
+            facts = tuple(g.atom(f) for f in facts_keys)
+            ops = tuple(g.ground_operator(i) for i in kept)
+            pres = [g.pre[i] for i in kept]
+            negs = [g.neg[i] for i in kept]
+            adds = [g.add[i] for i in kept]
+            dels = [g.dele[i] for i in kept]
+            init, goal, neg_goal = g.init, g.goal, g.negative_goal
+            num_grounded = len(g.instances)
         else:
-            kept = list(range(len(grounded)))
-            facts_set = set(task.init) | set(task.goal)
-            facts_set = facts_set.union(*pres, *adds, *dels)
-        facts = tuple(sorted(facts_set))
-        bit = {a: 1 << i for i, a in enumerate(facts)}
-        index = {a: i for i, a in enumerate(facts)}
+            grounded = ground(task.objects, operators)
+            ops = tuple(grounded)
+            pres = [op.preconditions for op in grounded]
+            negs = [op.negative_preconditions for op in grounded]
+            adds = [op.add_effects for op in grounded]
+            dels = [op.delete_effects for op in grounded]
+            init, goal, neg_goal = task.init, task.goal, task.negative_goal
+            _, reached = _relaxed_reachable(task.init, pres, adds)
+            missing = sorted(task.goal - reached)
+            if missing:
+                achieved = set().union(*adds) if adds else set()
+                raise PlanningFailure(
+                    "; ".join(_unreachable_reason(a, a in achieved) for a in missing)
+                )
+            facts = tuple(sorted(set(init).union(goal, neg_goal, *pres, *negs, *adds, *dels)))
+            facts_keys = list(facts)
+            num_grounded = len(grounded)
+        bit = {a: 1 << i for i, a in enumerate(facts_keys)}
+        index = {a: i for i, a in enumerate(facts_keys)}
 
-        def mask(atoms: frozenset[GroundAtom]) -> int:
+        def mask(atoms) -> int:
             m = 0
             for a in atoms:
                 m |= bit.get(a, 0)
             return m
 
-        pre = tuple(mask(pres[i]) for i in kept)
-        add = tuple(mask(adds[i]) for i in kept)
-        keep = tuple(~mask(dels[i]) for i in kept)
-        pre_facts = tuple(tuple(sorted(index[a] for a in pres[i])) for i in kept)
-        add_facts = tuple(tuple(sorted(index[a] for a in adds[i] if a in index)) for i in kept)
         return cls(
             facts=facts,
-            init=mask(task.init),
-            goal=mask(task.goal),
-            operators=tuple(grounded[i] for i in kept),
-            pre=pre,
-            add=add,
-            keep=keep,
-            pre_facts=pre_facts,
-            add_facts=add_facts,
-            num_grounded=len(grounded),
+            init=mask(init),
+            goal=mask(goal),
+            operators=ops,
+            pre=tuple(mask(p) for p in pres),
+            add=tuple(mask(a) for a in adds),
+            keep=tuple(~mask(d) for d in dels),
+            pre_facts=tuple(tuple(sorted(index[a] for a in p)) for p in pres),
+            add_facts=tuple(tuple(sorted(index[a] for a in ad if a in index)) for ad in adds),
+            num_grounded=num_grounded,
             grounding_time_s=time.perf_counter() - t0,
+            neg=tuple(mask(n) for n in negs),
+            negative_goal=mask(neg_goal),
         )
 
     def atoms(self, state: int) -> frozenset[GroundAtom]:
@@ -186,15 +179,45 @@ class SearchTask:
         return frozenset(a for i, a in enumerate(self.facts) if state >> i & 1)
 
     def is_goal(self, state: int) -> bool:
-        return state & self.goal == self.goal
+        return state & self.goal == self.goal and not state & self.negative_goal
+
+    def applicable(self, state: int, i: int) -> bool:
+        p = self.pre[i]
+        return state & p == p and not (self.neg and state & self.neg[i])
 
     def successors(self, state: int) -> list[tuple[int, int]]:
         """(operator index, next state) for every applicable operator, in operator order."""
         out = []
-        for i, p in enumerate(self.pre):
-            if state & p == p:
+        for i in range(len(self.pre)):
+            if self.applicable(state, i):
                 out.append((i, (state & self.keep[i]) | self.add[i]))
         return out
+
+
+def _unreachable_reason(atom: GroundAtom, achievable: bool) -> str:
+    if achievable:
+        return (
+            f"goal atom {atom} is unreachable from the initial state even ignoring delete effects"
+        )
+    return f"no operator achieves goal atom {atom}"
+
+
+def _check_goal(g: Grounding) -> None:
+    """PlanningFailure naming every goal condition that cannot hold even without deletes."""
+    reasons = []
+    key = g.sort_key()
+    for f in sorted(g.goal - g.reached, key=key):
+        reasons.append(_unreachable_reason(g.atom(f), g.achievable(f)))
+    for f in sorted(g.goal & g.negative_goal, key=key):
+        reasons.append(f"goal atom {g.atom(f)} is required both true and false")
+    deleted = {d for ds in g.dele for d in ds}
+    for f in sorted((g.negative_goal & g.init) - deleted, key=key):
+        reasons.append(
+            f"goal atom {g.atom(f)} must be false, but it holds initially and no reachable "
+            "operator deletes it"
+        )
+    if reasons:
+        raise PlanningFailure("; ".join(reasons))
 
 
 def _relaxed_reachable(
@@ -231,61 +254,48 @@ def _relaxed_reachable(
     return [i for i, f in enumerate(fired) if f], reached
 
 
-def _relevant(
-    goal: frozenset[GroundAtom],
-    candidates: Sequence[int],
-    pres: Sequence[frozenset[GroundAtom]],
-    adds: Sequence[frozenset[GroundAtom]],
-) -> list[int]:
-    """Backward relevance: operators adding an atom the goal needs, transitively via PRE.
+def _no_op(pre: tuple[Fact, ...], add: tuple[Fact, ...], dele: tuple[Fact, ...]) -> bool:
+    """The operator never changes a state it applies in: it adds only what it requires and
+    deletes only what it adds (delete-first semantics), e.g. turn_to(s, d, d)."""
+    return set(add) <= set(pre) and set(dele) <= set(add)
 
-    Dropping the others from any plan leaves a valid, no longer plan: they add nothing any
-    remaining operator or the goal reads.
+
+def _relevant(g: Grounding) -> list[int]:
+    """Backward relevance: operators adding an atom the goal or a relevant precondition needs,
+    or deleting an atom that must be false (negative goal or precondition), transitively.
+
+    Dropping the others from any plan leaves a valid, no longer plan: they add no atom anyone
+    reads positively, and delete no atom anyone needs false. Operators that change nothing
+    (`_no_op`) are dropped as well.
     """
-    achievers: dict[GroundAtom, list[int]] = {}
-    for i in candidates:
-        for a in adds[i]:
+    achievers: dict[Fact, list[int]] = {}
+    deleters: dict[Fact, list[int]] = {}
+    for i in range(len(g.instances)):
+        if _no_op(g.pre[i], g.add[i], g.dele[i]):
+            continue
+        for a in g.add[i]:
             achievers.setdefault(a, []).append(i)
-    relevant_atoms = set(goal)
-    queue = list(goal)
+        if g.dele[i]:
+            for a in g.dele[i]:
+                deleters.setdefault(a, []).append(i)
+    pos, neg = set(g.goal), set(g.negative_goal)
+    queue = [(a, True) for a in g.goal] + [(a, False) for a in g.negative_goal]
     chosen: set[int] = set()
     while queue:
-        a = queue.pop()
-        for i in achievers.get(a, ()):
-            if i not in chosen:
-                chosen.add(i)
-                for p in pres[i]:
-                    if p not in relevant_atoms:
-                        relevant_atoms.add(p)
-                        queue.append(p)
+        a, positive = queue.pop()
+        for i in (achievers if positive else deleters).get(a, ()):
+            if i in chosen:
+                continue
+            chosen.add(i)
+            for p in g.pre[i]:
+                if p not in pos:
+                    pos.add(p)
+                    queue.append((p, True))
+            for p in g.neg[i]:
+                if p not in neg:
+                    neg.add(p)
+                    queue.append((p, False))
     return sorted(chosen)
-
-
-class _Limits:
-    """Node and time limits, checked once per expansion."""
-
-    def __init__(self, node_limit: int | None, time_limit: float | None, start: float) -> None:
-        if node_limit is not None and node_limit < 0:
-            raise ValueError(f"node_limit must be >= 0, got {node_limit}")
-        if time_limit is not None and time_limit < 0:
-            raise ValueError(f"time_limit must be >= 0, got {time_limit}")
-        self.node_limit = node_limit
-        self.time_limit = time_limit
-        self.start = start
-
-    def check(self, expanded: int, generated: int) -> None:
-        if self.node_limit is not None and expanded >= self.node_limit:
-            raise PlanningTimeout(
-                "node limit",
-                self.node_limit,
-                expanded,
-                generated,
-                time.perf_counter() - self.start,
-            )
-        if self.time_limit is not None:
-            elapsed = time.perf_counter() - self.start
-            if elapsed > self.time_limit:
-                raise PlanningTimeout("time limit", self.time_limit, expanded, generated, elapsed)
 
 
 def _extract_plan(
@@ -334,6 +344,7 @@ def astar_search(
     *,
     node_limit: int | None = None,
     time_limit: float | None = None,
+    memory_limit: float | None = None,
 ) -> SearchResult:
     """A* with unit costs; optimal with an admissible heuristic (h_max).
 
@@ -341,10 +352,10 @@ def astar_search(
     smaller g is re-opened, so inconsistent heuristics such as h_add still give valid plans.
     """
     start = time.perf_counter()
-    limits = _Limits(node_limit, time_limit, start)
+    limits = Limits(node_limit, time_limit, memory_limit, start)
     h = heuristic(task)
-    init, goal = task.init, task.goal
-    pre, add, keep = task.pre, task.add, task.keep
+    init, goal, ngoal = task.init, task.goal, task.negative_goal
+    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
     num_ops = range(len(pre))
     h0 = _initial_h(h, task)
     best_g: dict[int, int] = {init: 0}
@@ -357,14 +368,14 @@ def astar_search(
         _, _, _, g, s = heapq.heappop(heap)
         if g > best_g[s]:
             continue
-        if s & goal == goal:
+        if s & goal == goal and not s & ngoal:
             return _result(task, _extract_plan(task, parent, s), expanded, generated, start)
         limits.check(expanded, generated)
         expanded += 1
         ng = g + 1
         for i in num_ops:
             p = pre[i]
-            if s & p != p:
+            if s & p != p or s & neg[i]:
                 continue
             t = (s & keep[i]) | add[i]
             generated += 1
@@ -389,6 +400,7 @@ def gbfs_search(
     *,
     node_limit: int | None = None,
     time_limit: float | None = None,
+    memory_limit: float | None = None,
 ) -> SearchResult:
     """Greedy best-first search on h alone: fast, plans not necessarily shortest.
 
@@ -396,12 +408,12 @@ def gbfs_search(
     evaluated once.
     """
     start = time.perf_counter()
-    limits = _Limits(node_limit, time_limit, start)
+    limits = Limits(node_limit, time_limit, memory_limit, start)
     h = heuristic(task)
-    init, goal = task.init, task.goal
-    pre, add, keep = task.pre, task.add, task.keep
+    init, goal, ngoal = task.init, task.goal, task.negative_goal
+    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
     num_ops = range(len(pre))
-    if init & goal == goal:
+    if init & goal == goal and not init & ngoal:
         return _result(task, [], 0, 0, start)
     h0 = _initial_h(h, task)
     parent: dict[int, tuple[int, int]] = {}
@@ -415,7 +427,7 @@ def gbfs_search(
         expanded += 1
         for i in num_ops:
             p = pre[i]
-            if s & p != p:
+            if s & p != p or s & neg[i]:
                 continue
             t = (s & keep[i]) | add[i]
             generated += 1
@@ -423,7 +435,7 @@ def gbfs_search(
                 continue
             seen.add(t)
             parent[t] = (s, i)
-            if t & goal == goal:
+            if t & goal == goal and not t & ngoal:
                 return _result(task, _extract_plan(task, parent, t), expanded, generated, start)
             ht = h(t)
             if ht == INF:
@@ -434,15 +446,19 @@ def gbfs_search(
 
 
 def breadth_first_search(
-    task: SearchTask, *, node_limit: int | None = None, time_limit: float | None = None
+    task: SearchTask,
+    *,
+    node_limit: int | None = None,
+    time_limit: float | None = None,
+    memory_limit: float | None = None,
 ) -> SearchResult:
     """Blind breadth-first search: shortest plans, the reference for A*'s optimality tests."""
     start = time.perf_counter()
-    limits = _Limits(node_limit, time_limit, start)
-    init, goal = task.init, task.goal
-    pre, add, keep = task.pre, task.add, task.keep
+    limits = Limits(node_limit, time_limit, memory_limit, start)
+    init, goal, ngoal = task.init, task.goal, task.negative_goal
+    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
     num_ops = range(len(pre))
-    if init & goal == goal:
+    if init & goal == goal and not init & ngoal:
         return _result(task, [], 0, 0, start)
     parent: dict[int, tuple[int, int]] = {}
     seen = {init}
@@ -454,7 +470,7 @@ def breadth_first_search(
         expanded += 1
         for i in num_ops:
             p = pre[i]
-            if s & p != p:
+            if s & p != p or s & neg[i]:
                 continue
             t = (s & keep[i]) | add[i]
             generated += 1
@@ -462,10 +478,14 @@ def breadth_first_search(
                 continue
             seen.add(t)
             parent[t] = (s, i)
-            if t & goal == goal:
+            if t & goal == goal and not t & ngoal:
                 return _result(task, _extract_plan(task, parent, t), expanded, generated, start)
             queue.append(t)
     raise _exhausted(expanded, generated)
+
+
+def _neg_masks(task: SearchTask) -> tuple[int, ...]:
+    return task.neg or (0,) * len(task.pre)
 
 
 SearchFunction = Callable[..., SearchResult]
@@ -487,19 +507,27 @@ def plan_task(
     heuristic: str = "hmax",
     node_limit: int | None = None,
     time_limit: float | None = None,
+    memory_limit: float | None = None,
 ) -> SearchResult:
     """Ground `operators` on `task` and search; the one call the CLI and the envs make.
 
-    Raises ValueError for an unknown search or heuristic name, PlanningFailure when the task has
-    no plan and PlanningTimeout when a limit is hit. `heuristic` is ignored by 'bfs'.
+    A goal that holds in the initial state gives the empty plan at once, without grounding.
+    `time_limit` (seconds) covers grounding and search together; `memory_limit` (MB) bounds the
+    process's resident memory during both. Raises ValueError for an unknown search or heuristic
+    name, PlanningFailure when the task has no plan and PlanningTimeout when a limit is hit.
+    `heuristic` is ignored by 'bfs'.
     """
+    start = time.perf_counter()
     if search not in SEARCHES:
         raise ValueError(f"unknown search {search!r}; valid: {', '.join(SEARCHES)}")
     if heuristic not in HEURISTICS:
         raise ValueError(f"unknown heuristic {heuristic!r}; valid: {', '.join(HEURISTICS)}")
-    search_task = SearchTask.from_task(task, operators)
+    limits = Limits(node_limit, time_limit, memory_limit, start)
+    if task.goal_reached(task.init):
+        return SearchResult([], 0, 0, 0.0, time.perf_counter() - start, 0)
+    search_task = SearchTask.from_task(task, operators, limits=limits)
+    remaining = None if time_limit is None else max(0.0, time_limit - limits.elapsed())
+    kwargs = dict(node_limit=node_limit, time_limit=remaining, memory_limit=memory_limit)
     if search in _INFORMED:
-        return SEARCHES[search](
-            search_task, HEURISTICS[heuristic], node_limit=node_limit, time_limit=time_limit
-        )
-    return SEARCHES[search](search_task, node_limit=node_limit, time_limit=time_limit)
+        return SEARCHES[search](search_task, HEURISTICS[heuristic], **kwargs)
+    return SEARCHES[search](search_task, **kwargs)

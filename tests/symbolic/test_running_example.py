@@ -180,7 +180,7 @@ def test_atom_with_an_argument_of_the_wrong_type_is_rejected():
         GroundAtom(Holding, (hole1,))
 
 
-def test_grounding_respects_subtypes_and_distinct_bindings():
+def test_grounding_respects_subtypes_repeats_objects_and_honours_inequalities():
     tool = Type("tool")
     hammer_t = Type("hammer", tool)
     box_t = Type("box")
@@ -191,14 +191,26 @@ def test_grounding_respects_subtypes_and_distinct_bindings():
     swap = LiftedOperator("Swap", (t1, t2), {Held(t1)}, {Held(t2)}, {Held(t1)})
     ops = ground({box, wrench, hammer}, [grab, swap])
     names = [str(op) for op in ops]
-    # A hammer is a tool, a box is not; Swap never binds one object twice.
+    # A hammer is a tool, a box is not; PDDL lets Swap bind one object twice.
     assert names == [
         "Grab(hammer1)",
         "Grab(wrench)",
+        "Swap(hammer1, hammer1)",
+        "Swap(hammer1, wrench)",
+        "Swap(wrench, hammer1)",
+        "Swap(wrench, wrench)",
+    ]
+    assert Held(hammer) in ops[0].add_effects
+    # (not (= ?t ?u)) leaves out exactly the repeated bindings.
+    distinct = LiftedOperator(
+        "Swap", (t1, t2), {Held(t1)}, {Held(t2)}, {Held(t1)}, inequalities={(t1, t2)}
+    )
+    assert [str(op) for op in ground({box, wrench, hammer}, [distinct])] == [
         "Swap(hammer1, wrench)",
         "Swap(wrench, hammer1)",
     ]
-    assert Held(hammer) in ops[0].add_effects
+    with pytest.raises(SymbolicError, match="violates its"):
+        distinct.ground([wrench, wrench])
 
 
 def test_nullary_atoms_are_lifted_and_ground_atoms_are_refused() -> None:

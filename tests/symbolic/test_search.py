@@ -263,8 +263,9 @@ def test_pruning_drops_operators_that_can_never_fire(stow):
     task = Task(problem.task.objects, init, problem.goal)
     full = SearchTask.from_task(task, list(domain.operators.values()), prune=False)
     pruned = SearchTask.from_task(task, list(domain.operators.values()))
-    assert full.num_grounded == pruned.num_grounded == 10
-    assert len(full.operators) == 10
+    # The reachability grounder never instantiates the three operators that can never fire.
+    assert full.num_grounded == len(full.operators) == 10
+    assert pruned.num_grounded == 7
     assert {str(o) for o in full.operators} - {str(o) for o in pruned.operators} == {
         "Pick(hammer1)",
         "Place(hammer1, cabinet0)",
