@@ -5,9 +5,8 @@ execution:
   horizon: 80
   on_failure: end
   verify: full
-  approach: scripted     # none | scripted | motion (OMPL)
+  approach: motion       # transition primitive: motion (OMPL, scripted fallback) | scripted | none
   approach_height: 0.04
-  approach_params: {Pick: 0}   # operator -> parameter whose object the primitive approaches
 curriculum:
   episodes_per_round: 4
   train_steps: 4000

@@ -7,9 +7,8 @@ execution:
   horizon: 60            # H: policy steps per skill
   on_failure: end        # end the episode at the first failed skill (the paper's curriculum)
   verify: full           # F(x_{l-1}, w) subset of PARSE(x*)
-  approach: scripted     # transition primitive: none | scripted | motion (OMPL)
+  approach: motion       # transition primitive: motion (OMPL, scripted fallback) | scripted | none
   approach_height: 0.04
-  approach_params: {Pick: 0, Place: 1}   # Place: carry the cube to 0.04 m above its resting point on ?s (paper)
 curriculum:
   episodes_per_round: 4  # N
   train_steps: 4000      # K: env steps of SAC per failing skill per round

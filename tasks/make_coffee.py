@@ -31,6 +31,7 @@ import torch
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Pose
 
+from league_ms.envs import control
 from league_ms.envs.articulated import (
     CABINET_LAYOUT,
     CABINET_TYPE,
@@ -45,12 +46,20 @@ from league_ms.envs.articulated import (
     compose,
     from_local,
     lid_edge,
+    lid_point,
     to_local,
 )
 from league_ms.envs.base import FeatureLayout, StepState, classifier, operator_reward
 from league_ms.envs.building import build_box_actor
-from league_ms.envs.geometry import yaw_quat
+from league_ms.envs.geometry import (
+    reduce_angle,
+    wrap_angle,
+    wrist_neutral_yaw,
+    yaw_of,
+    yaw_quat,
+)
 from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "make_coffee"
 
@@ -88,6 +97,8 @@ class MakeCoffeeConfig(ArticulatedTaskConfig):
     """LidOpen(m): lid angle at least this (rad)."""
     lid_closed_angle: float = 0.05
     """LidClosed(m): lid angle at most this (rad)."""
+    close_lid_margin: float = 0.015
+    """Distance (m) below the lid's free edge where CloseLid pushes (its primitive's point)."""
     colors: dict[str, list[float]] = field(
         default_factory=lambda: {
             "pod": [0.55, 0.3, 0.15, 1],
@@ -273,6 +284,41 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
         closing = ((top - s.extra["lid_angle"]) / (top - cfg.lid_closed_angle)).clamp(0.0, 1.0)
         return (reach + closing) / 2.0
 
+    @transition("InsertHolder", target=1, held=0)
+    def transition_insert_holder(
+        self, s: StepState, args: torch.Tensor, height: float
+    ) -> TransitionGoal:
+        """The held pod ?o carried, closed, to `height` above the holder slot of ?m (its bottom
+        `height` above the cavity mouth, centred on the cavity axis), squared to the cavity, the
+        palm along the hinge (clear of the open lid), as the scripted InsertHolder carries it."""
+        o, m = args[:, :1], args[:, 1:2]
+        pod = s.take(s.pose, o)[:, 0]
+        mouth = s.take(s.pose, m)[:, 0]
+        tcp_yaw = yaw_of(s.tcp[:, 3:])
+        target = wrist_neutral_yaw(yaw_of(mouth[:, 3:]), math.pi, mouth[:, :3])
+        turn = wrap_angle(target - tcp_yaw)
+        turn = turn + reduce_angle(wrap_angle(target - yaw_of(pod[:, 3:]) - turn), math.pi / 2)
+        rest = mouth[:, :3].clone()
+        rest[:, 2] = rest[:, 2] + self._rest[self._gs(o)][:, 0]
+        return carry_goal(s.tcp, pod, rest, height, turn=turn)
+
+    @transition("CloseLid", target=0)
+    def transition_close_lid(
+        self, s: StepState, args: torch.Tensor, height: float
+    ) -> TransitionGoal:
+        """TCP `height` off the lid's top face (along its normal), at the point the scripted
+        CloseLid pushes (`close_lid_margin` below the free edge), gripper closed, yaw along the
+        machine's axes; the scripted primitive rises above the open lid first (`transit_z`)."""
+        g = self.config.machine
+        holder = s.take(s.pose, args[:, :1])[:, 0]
+        angle = s.extra["lid_angle"]
+        goal = lid_point(holder, angle, g.lid_length - self.config.close_lid_margin, height, g)
+        yaw = wrist_neutral_yaw(yaw_of(holder[:, 3:]), math.pi, holder[:, :3])
+        over = lid_point(holder, torch.zeros_like(angle), 0.0, g.lid_length + 0.06, g)
+        return approach_goal(
+            goal, yaw, 0.0, control.GRIPPER_CLOSED, transit_z=torch.maximum(over[:, 2], goal[:, 2])
+        )
+
     def scripted_skills(
         self, config: ScriptedSkillConfig | None = None
     ) -> dict[str, WaypointSkill]:
@@ -281,5 +327,7 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
 
         skills = super().scripted_skills(config)
         skills["InsertHolder"] = sa.InsertHolder(self, config=config)
-        skills["CloseLid"] = sa.CloseLid(self, config=config)
+        skills["CloseLid"] = sa.CloseLid(
+            self, edge_margin=self.config.close_lid_margin, config=config
+        )
         return skills

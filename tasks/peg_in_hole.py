@@ -33,6 +33,7 @@ import torch
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Pose
 
+from league_ms.envs import control
 from league_ms.envs.base import (
     FeatureLayout,
     LeagueTaskEnv,
@@ -42,7 +43,14 @@ from league_ms.envs.base import (
     operator_reward,
 )
 from league_ms.envs.building import SideHoleBlockGeometry, build_box_actor, build_side_hole_block
-from league_ms.envs.geometry import local_x_axis, quat_apply, yaw_quat
+from league_ms.envs.geometry import (
+    local_x_axis,
+    nearest_symmetric_yaw,
+    quat_apply,
+    wrap_angle,
+    yaw_of,
+    yaw_quat,
+)
 from league_ms.envs.grasp import GraspDetector
 from league_ms.envs.sampling import sample_xy
 from league_ms.envs.scripted import (
@@ -52,6 +60,7 @@ from league_ms.envs.scripted import (
     TopDownPick,
     WaypointSkill,
 )
+from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "peg_in_hole"
 
@@ -285,6 +294,31 @@ class PegInHoleEnv(LeagueTaskEnv):
                 self, cfg.peg_half_length, depth=cfg.min_insertion + 0.02, config=config
             ),
         }
+
+    # ----------------------------------------------------------------------------------------
+    # Transition primitives (paper Sec. III-B)
+
+    @transition("Pick", target=0)
+    def transition_pick(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """TCP `height` above peg ?p's centre, open, fingers across the peg (the grasp yaw,
+        modulo a half turn, nearest the controller's)."""
+        peg = s.take(s.pose, args[:, :1])[:, 0]
+        target_yaw = yaw_of(control.arm_target_pose(self.agent).q)
+        yaw = nearest_symmetric_yaw(target_yaw, yaw_of(peg[:, 3:]), GRASP_PERIOD_PEG)
+        return approach_goal(peg[:, :3], yaw, height, control.GRIPPER_OPEN)
+
+    @transition("Insert", target=1, held=0)
+    def transition_insert(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """The pre-insert pose: the held peg ?p on the axis of hole ?h, its end that points
+        into the hole leading, `height` out from the hole's mouth (the side-hole reading of the
+        paper's "0.04 m higher"); the peg is turned about the vertical onto the hole axis."""
+        peg = s.take(s.pose, args[:, :1])[:, 0]
+        hole = s.take(s.pose, args[:, 1:2])[:, 0]
+        u, a = local_x_axis(peg[:, 3:]), local_x_axis(hole[:, 3:])
+        lead = torch.where(((u * a).sum(-1) >= 0)[:, None], u, -u)
+        turn = wrap_angle(torch.atan2(a[:, 1], a[:, 0]) - torch.atan2(lead[:, 1], lead[:, 0]))
+        centre_at_mouth = hole[:, :3] - self.config.peg_half_length * a
+        return carry_goal(s.tcp, peg, centre_at_mouth, height, turn=turn, along=-a)
 
     @operator_reward("Pick")
     def reward_pick(self, s: StepState, p: torch.Tensor) -> torch.Tensor:

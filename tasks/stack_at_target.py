@@ -32,6 +32,7 @@ import torch
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Pose
 
+from league_ms.envs import control
 from league_ms.envs.base import (
     FeatureLayout,
     LeagueTaskEnv,
@@ -41,7 +42,7 @@ from league_ms.envs.base import (
     operator_reward,
 )
 from league_ms.envs.building import build_box_actor, build_marker
-from league_ms.envs.geometry import yaw_quat
+from league_ms.envs.geometry import nearest_symmetric_yaw, yaw_of, yaw_quat
 from league_ms.envs.grasp import GraspDetector
 from league_ms.envs.sampling import sample_xy
 from league_ms.envs.scripted import (
@@ -51,6 +52,7 @@ from league_ms.envs.scripted import (
     TopDownPick,
     WaypointSkill,
 )
+from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stack_at_target"
 
@@ -275,6 +277,26 @@ class StackAtTargetEnv(LeagueTaskEnv):
             ],
             -1,
         )
+
+    # ----------------------------------------------------------------------------------------
+    # Transition primitives (paper Sec. III-B)
+
+    @transition("Pick", target=0)
+    def transition_pick(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """TCP `height` above cube ?c's centre, open, at the cube's grasp yaw nearest the
+        controller's (a cube's top-down grasp repeats every quarter turn)."""
+        cube = s.take(s.pose, args[:, :1])[:, 0]
+        target_yaw = yaw_of(control.arm_target_pose(self.agent).q)
+        yaw = nearest_symmetric_yaw(target_yaw, yaw_of(cube[:, 3:]), GRASP_PERIOD_CUBE)
+        return approach_goal(cube[:, :3], yaw, height, control.GRIPPER_OPEN)
+
+    @transition("Place", target=1, held=0)
+    def transition_place(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """The held cube ?c carried, closed and unturned, to `height` above its resting point
+        on ?s (`support_top`: the target's or the parking spot's centre, the lower cube's top)."""
+        cube = s.take(s.pose, args[:, :1])[:, 0]
+        rest = self.support_top(s, args[:, 1:2])[:, 0]
+        return carry_goal(s.tcp, cube, rest, height)
 
     @operator_reward("Pick")
     def reward_pick(self, s: StepState, c: torch.Tensor, sup: torch.Tensor) -> torch.Tensor:

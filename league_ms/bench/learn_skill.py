@@ -26,12 +26,12 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from league_ms.envs.primitives import make_primitive
 from league_ms.envs.skill_env import (
     ApproachMode,
     SkillEnv,
     SkillEnvConfig,
     SkillEnvSpec,
-    make_approach,
     make_skill_vec_env,
     make_task_env,
 )
@@ -184,7 +184,7 @@ def build_pools(
     pools = []
     for n, seed in ((cfg.train_states, cfg.seed), (cfg.eval_states, cfg.seed + EVAL_SEED_OFFSET)):
         pool = collect_start_states(env, cfg.skill, n, seed, collect)
-        prim = make_approach(SkillEnvConfig(operator=cfg.skill, approach=cfg.approach), cfg.seed)
+        prim = make_primitive(env, cfg.skill, cfg.approach.value, seed=cfg.seed)
         if prim is not None:
             pool, _ = approach_start_states(env, pool, prim, cfg.approach.value, cfg.progress)
         pools.append(pool)

@@ -28,6 +28,7 @@ import torch
 from mani_skill.envs.scene import ManiSkillScene
 from mani_skill.utils.structs import Actor, Articulation, ArticulationJoint, Link
 
+from league_ms.envs import control
 from league_ms.envs.base import (
     FeatureLayout,
     LeagueTaskEnv,
@@ -38,9 +39,20 @@ from league_ms.envs.base import (
     operator_reward,
 )
 from league_ms.envs.building import Color, add_box
-from league_ms.envs.geometry import quat_apply
+from league_ms.envs.geometry import (
+    quat_apply,
+    reduce_angle,
+    wrap_angle,
+    wrist_neutral_yaw,
+    yaw_of,
+)
 from league_ms.envs.grasp import GraspDetector, PairwiseContactForces
 from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
+
+HANDLE_GRIP = 0.0
+"""Gripper command at a handle: half open (3 cm between the fingers), because the bar stands
+only 3 cm off the drawer front and another drawer's handle can be a few centimetres away."""
 
 _ROT_Z_180 = [0.0, 0.0, 0.0, 1.0]
 _ROT_Z_90 = [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]
@@ -502,6 +514,25 @@ def lid_edge(
     return from_local(holder, hinge + d)
 
 
+def lid_point(
+    holder: torch.Tensor,
+    phi: torch.Tensor,
+    r: float,
+    eps: float,
+    geometry: CoffeeMachineGeometry,
+) -> torch.Tensor:
+    """[N, 3] the point P(phi, r, eps) = hinge + r (-cos phi, 0, sin phi) + eps (sin phi, 0,
+    cos phi) (body axes) of a lid at angle phi: r along the lid from the hinge, eps along the
+    normal of its top face. `holder` [N, 7] is the holder frame."""
+    g = geometry
+    hinge = torch.tensor(g.hinge, device=holder.device) - torch.tensor(
+        g.holder_mouth, device=holder.device
+    )
+    cos, sin, zero = torch.cos(phi), torch.sin(phi), torch.zeros_like(phi)
+    d = torch.stack([-cos, zero, sin], -1) * r + torch.stack([sin, zero, cos], -1) * eps
+    return from_local(holder, hinge + d)
+
+
 # --------------------------------------------------------------------------------------------
 # The skill contract shared by the drawer tasks (docs/skill_contract.md)
 
@@ -863,6 +894,51 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         span = cfg.open_extension - cfg.closed_extension
         closed = ((cfg.open_extension - ext) / span).clamp(0.0, 1.0)
         return (reach + touch + closed) / 3.0
+
+    # ----------------------------------------------------------------------------------------
+    # Transition primitives of the contract operators (paper Sec. III-B)
+
+    @transition("Pick", target=0)
+    def transition_pick(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """TCP `height` above ?o's grasp point, open, at the grasp yaw (symmetry
+        `PICK_YAW_PERIOD`) nearest the wrist's centre, as the scripted Pick grasps."""
+        obj = s.take(s.pose, args[:, :1])[:, 0]
+        yaw = wrist_neutral_yaw(yaw_of(obj[:, 3:]), self.PICK_YAW_PERIOD, obj[:, :3])
+        return approach_goal(obj[:, :3], yaw, height, control.GRIPPER_OPEN)
+
+    @transition("Place", target=1, held=0)
+    def transition_place(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """The held ?o carried, closed, to `height` above its rest point in ?c's open tray (the
+        tray floor centre raised by o's rest height), its x axis turned onto the tray's long
+        axis by the smaller of the two equivalent turns, wrist-neutral."""
+        o, cab = args[:, :1], args[:, 1:2]
+        obj = s.take(s.pose, o)[:, 0]
+        handle = s.take(s.pose, cab)[:, 0]
+        rest = s.extra["tray"][s.env_arange, self._cs(cab)][:, 0].clone()
+        rest[:, 2] = rest[:, 2] + self._rest[self._gs(o)][:, 0]
+        turn = reduce_angle(
+            wrap_angle(yaw_of(handle[:, 3:]) + math.pi / 2 - yaw_of(obj[:, 3:])), math.pi
+        )
+        tcp_yaw = yaw_of(s.tcp[:, 3:])
+        turn = wrap_angle(wrist_neutral_yaw(tcp_yaw + turn, math.pi, rest) - tcp_yaw)
+        return carry_goal(s.tcp, obj, rest, height, turn=turn)
+
+    def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        handle = s.take(s.pose, args[:, :1])[:, 0]
+        hp = handle[:, :3]
+        yaw = wrist_neutral_yaw(yaw_of(handle[:, 3:]) + math.pi / 2, math.pi, hp)
+        return approach_goal(hp, yaw, height, HANDLE_GRIP)
+
+    @transition("Pull", target=0)
+    def transition_pull(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """TCP `height` above the centre of ?c's handle bar, fingers across the bar, half
+        open (`HANDLE_GRIP`), as the scripted Pull grasps it."""
+        return self._handle_goal(s, args, height)
+
+    @transition("Push", target=0)
+    def transition_push(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
+        """As Pull: `height` above ?c's handle bar (of the open drawer), fingers across it."""
+        return self._handle_goal(s, args, height)
 
     # ----------------------------------------------------------------------------------------
     # Scripted skills

@@ -30,7 +30,10 @@ How to add a task (see tasks/stack_at_target.py for a complete one)
    `StepState` and per-env index tensors [num_envs, 1] and returns the *shaped* reward in [0, 1];
    the base sets R = 1 exactly where the ground operator's effects hold (and caps the shaped value
    below 1 elsewhere). Document every term in the method's docstring.
-6. Put any non-simulator task state (e.g. a target pose) in `_task_state()` / `_set_task_state()`
+6. Give each operator that has an object or placement position of interest its transition
+   primitive: a method decorated `@transition("Name", target=i, held=j)` returning the
+   primitive's `TransitionGoal` (league_ms.envs.transitions); the executors use it.
+7. Put any non-simulator task state (e.g. a target pose) in `_task_state()` / `_set_task_state()`
    so save/restore round-trips it, and import the module in `tasks/__init__.py`.
 """
 
@@ -54,6 +57,7 @@ from mani_skill.utils.structs import Pose
 
 from league_ms.envs import control
 from league_ms.envs.geometry import quat_apply, quat_multiply
+from league_ms.envs.transitions import TransitionGoal, TransitionSpec
 from league_ms.symbolic.grounding import ground
 from league_ms.symbolic.parse import AtomIndex
 from league_ms.symbolic.pddl import Domain, Problem, read_domain, read_problem
@@ -254,6 +258,7 @@ class LeagueTaskEnv(BaseEnv):
     """... and the point it looks at."""
     _classifier_methods: ClassVar[dict[str, str]] = {}
     _reward_methods: ClassVar[dict[str, str]] = {}
+    _transition_methods: ClassVar[dict[str, tuple[str, TransitionSpec]]] = {}
 
     agent: Panda
 
@@ -261,14 +266,21 @@ class LeagueTaskEnv(BaseEnv):
         super().__init_subclass__(**kwargs)
         classifiers: dict[str, str] = {}
         rewards: dict[str, str] = {}
+        transitions: dict[str, tuple[str, TransitionSpec]] = {}
         for klass in reversed(cls.__mro__):
             for attr, value in vars(klass).items():
                 if hasattr(value, "_league_classifier"):
                     classifiers[value._league_classifier] = attr
                 if hasattr(value, "_league_reward"):
                     rewards[value._league_reward] = attr
+                if hasattr(value, "_league_transition"):
+                    transitions[value._league_transition.operator] = (
+                        attr,
+                        value._league_transition,
+                    )
         cls._classifier_methods = classifiers
         cls._reward_methods = rewards
+        cls._transition_methods = transitions
 
     def __init__(
         self,
@@ -333,6 +345,16 @@ class LeagueTaskEnv(BaseEnv):
             )
         for o in self.objects:
             self.feature_layout(o)  # raises early when a type has no layout
+        for name, (_, spec) in self._transition_methods.items():
+            op = domain.operators.get(name)
+            if op is None:
+                continue  # a shared base declares it for tasks whose domains have it
+            arity = len(op.parameters)
+            if spec.target >= arity or (spec.held is not None and spec.held >= arity):
+                raise TaskDefinitionError(
+                    f"{type(self).__name__}: @transition of {name} names parameter "
+                    f"{max(spec.target, spec.held or 0)}, but {name} has {arity}"
+                )
         self.predicates: tuple[Predicate, ...] = tuple(
             p.with_classifier(functools.partial(_classify_one, p.name))
             for p in domain.predicates.values()
@@ -505,6 +527,23 @@ class LeagueTaskEnv(BaseEnv):
     def support_top(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
         """[N, K, 3] resting point of a placed object on supports `sup` (tasks with Place)."""
         raise NotImplementedError(f"{type(self).__name__} has no placement supports")
+
+    @property
+    def transitions(self) -> dict[str, TransitionSpec]:
+        """Lifted operator -> its transition primitive, as the task declares it (`@transition`);
+        operators missing here have none."""
+        ops = self.symbols.domain.operators
+        return {name: spec for name, (_, spec) in self._transition_methods.items() if name in ops}
+
+    def transition_goal(
+        self, operator: str, args: torch.Tensor, height: float, s: StepState | None = None
+    ) -> TransitionGoal:
+        """Where the transition primitive of `operator` ends for ground arguments `args`
+        ([N, arity] object indices), `height` from the object or placement position."""
+        if operator not in self.transitions:
+            raise KeyError(f"{type(self).__name__} declares no transition primitive for {operator}")
+        attr, _ = self._transition_methods[operator]
+        return getattr(self, attr)(s if s is not None else self.step_state(), args, height)
 
     def _task_state(self) -> dict[str, torch.Tensor]:
         """Non-simulator task state ([N, ...] tensors) that save/restore must carry."""
@@ -784,6 +823,9 @@ class LeagueTaskEnv(BaseEnv):
         With `env_idx`, only those envs' rows (the batch set_state_dict(state, env_idx) expects).
         """
         state = super().get_state_dict()
+        grip = control.gripper_target_qpos(self.agent)
+        if grip is not None:
+            state.setdefault("controller", {})["gripper"] = {"target_qpos": grip.clone()}
         state["task"] = {
             "plan_ops": self.plan_ops.clone(),
             "plan_len": self.plan_len.clone(),
@@ -830,6 +872,9 @@ class LeagueTaskEnv(BaseEnv):
             raw = current.raw_pose.clone()
             raw[idx] = target.to(self.device)
             self.agent.controller.controllers["arm"]._target_pose = Pose.create(raw)
+        grip = state.get("controller", {}).get("gripper", {}).get("target_qpos")
+        if grip is not None:
+            control.restore_gripper_target(self.agent, grip, idx)
         self._invalidate()
 
 

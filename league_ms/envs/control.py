@@ -130,6 +130,33 @@ def gripper_target_qpos(agent: Any) -> torch.Tensor | None:
     return getattr(gripper, "_target_qpos", None)
 
 
+def restore_gripper_target(agent: Any, target: torch.Tensor, env_idx: torch.Tensor) -> None:
+    """Write saved finger targets [len(env_idx), joints] back into envs `env_idx` and push them
+    to the joint drives.
+
+    ManiSkill's state dict leaves the gripper out (its controller keeps no target state), so a
+    restored state would keep the drive target of whatever ran before: a held object restored
+    into a hand that was last told to open is dropped on the next step.
+    """
+    ctrl = sub_controllers(agent.controller).get("gripper")
+    current = getattr(ctrl, "_target_qpos", None)
+    if current is None:
+        return
+    new = current.clone()
+    new[env_idx] = target.to(device=new.device, dtype=new.dtype)
+    ctrl._target_qpos = new
+    ctrl.set_drive_targets(new)
+
+
+def gripper_hold_action(agent: Any) -> torch.Tensor:
+    """[N] normalised 5-DoF gripper action that keeps the gripper's current position target."""
+    ctrl = sub_controllers(agent.controller)["gripper"]
+    target = getattr(ctrl, "_target_qpos", None)
+    q = (target if target is not None else ctrl.qpos)[:, 0]
+    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
+    return (2.0 * (q - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
+
+
 def resync_controller_targets(controller: Any) -> None:
     """Make target-tracking controllers start from the configuration the sim is now in.
 

@@ -62,3 +62,26 @@ def nearest_symmetric_yaw(
     closest symmetric yaw keeps wrist rotations small.
     """
     return reference + torch.round((current - reference) / period) * period
+
+
+def reduce_angle(turn: torch.Tensor, period: float) -> torch.Tensor:
+    """The rotation equivalent to `turn` modulo `period` with the smallest magnitude."""
+    return turn - torch.round(turn / period) * period
+
+
+WRIST_CENTRE_OFFSET = 0.25 * torch.pi
+"""TCP yaw minus the heading of the TCP from the robot base when the Panda's last joint is at
+the middle of its range (at the rest pose: yaw 0, heading 0, joint 7 at pi/4); the yaw moves
+opposite to joint 7, whose range is +-2.9 rad."""
+
+
+def wrist_neutral_yaw(yaw: torch.Tensor, period: float, point: torch.Tensor) -> torch.Tensor:
+    """Of the yaws equal to `yaw` modulo `period`, the one nearest the wrist-centred yaw at
+    `point` [N, 3] (base frame): its heading from the robot base + WRIST_CENTRE_OFFSET.
+
+    Every skill's yaw then lies within period / 2 of the wrist's centre, so the turns between
+    skills (which take the short way) never cross its limits. Choosing relative to the current
+    yaw instead lets successive skills wind the last joint onto a limit.
+    """
+    centre = torch.atan2(point[:, 1], point[:, 0]) + WRIST_CENTRE_OFFSET
+    return nearest_symmetric_yaw(centre, yaw, period)

@@ -21,9 +21,11 @@ from typing import TYPE_CHECKING
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.articulated import from_local
+from league_ms.envs.articulated import from_local, lid_point
 from league_ms.envs.base import StepState
-from league_ms.envs.geometry import local_x_axis, nearest_symmetric_yaw, wrap_angle, yaw_of
+from league_ms.envs.geometry import local_x_axis, wrap_angle, yaw_of
+from league_ms.envs.geometry import reduce_angle as _reduce
+from league_ms.envs.geometry import wrist_neutral_yaw as _comfortable
 from league_ms.envs.scripted import Phase, ScriptedSkillConfig, TopDownPick, WaypointSkill
 
 if TYPE_CHECKING:
@@ -31,29 +33,6 @@ if TYPE_CHECKING:
 
 _ANY = 2 * math.pi
 _OPEN, _CLOSED, _HALF = control.GRIPPER_OPEN, control.GRIPPER_CLOSED, 0.0
-
-
-def _reduce(turn: torch.Tensor, period: float) -> torch.Tensor:
-    """The rotation equivalent to `turn` modulo `period` with the smallest magnitude."""
-    return turn - torch.round(turn / period) * period
-
-
-WRIST_CENTRE_OFFSET = math.pi / 4
-"""TCP yaw minus the heading of the TCP from the robot base when the Panda's last joint is at
-the middle of its range (at the rest pose: yaw 0, heading 0, joint 7 at pi/4); the yaw moves
-opposite to joint 7, whose range is +-2.9 rad."""
-
-
-def _comfortable(yaw: torch.Tensor, period: float, point: torch.Tensor) -> torch.Tensor:
-    """Of the yaws equal to `yaw` modulo `period`, the one nearest the wrist-centred yaw at
-    `point` [N, 3] (its heading from the robot base + WRIST_CENTRE_OFFSET).
-
-    Every skill's yaw then lies within period / 2 of the wrist's centre, so the turns between
-    skills (which take the short way) never cross its limits. Choosing relative to the current
-    yaw instead lets successive skills wind the last joint onto a limit.
-    """
-    centre = torch.atan2(point[:, 1], point[:, 0]) + WRIST_CENTRE_OFFSET
-    return nearest_symmetric_yaw(centre, yaw, period)
 
 
 class WristNeutralPick(TopDownPick):
@@ -246,13 +225,7 @@ class CloseLid(WaypointSkill):
         self.lead, self.final_angle = lead, final_angle
 
     def _point(self, holder: torch.Tensor, phi: torch.Tensor, r: float, eps: float) -> torch.Tensor:
-        g = self.env.machine.geometry
-        hinge = torch.tensor(g.hinge, device=holder.device) - torch.tensor(
-            g.holder_mouth, device=holder.device
-        )
-        cos, sin, zero = torch.cos(phi), torch.sin(phi), torch.zeros_like(phi)
-        d = torch.stack([-cos, zero, sin], -1) * r + torch.stack([sin, zero, cos], -1) * eps
-        return from_local(holder, hinge + d)
+        return lid_point(holder, phi, r, eps, self.env.machine.geometry)
 
     def phases(self, s: StepState, args: torch.Tensor) -> list[Phase]:
         c, g = self.cfg, self.env.machine.geometry

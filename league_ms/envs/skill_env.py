@@ -17,9 +17,9 @@ Pick(cube1, table) or Pick(cube2, target). Then
   target region instead of carrying it to the parking spot has failed, not succeeded);
 * action = the 5-DoF [dx, dy, dz, dyaw, grip] (league_ms.envs.control), advertised as the box
   `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`);
-* optionally a transition primitive at reset brings the TCP 0.04 m above op's object first:
-  `ScriptedApproach` (waypoints on the 5-DoF controller) or `MotionApproach` (OMPL, from
-  league_ms.motion).
+* optionally the transition primitive the task declares for op runs at reset first: the TCP
+  0.04 m from op's object, or the held object 0.04 m from its placement position
+  (league_ms.envs.primitives: OMPL with a scripted fallback, or 5-DoF waypoints).
 
 `SkillEnv` itself satisfies the learners' batched-env protocol (league_ms.skills.vec_env): torch
 tensors with a leading num_envs on env.device, same-step auto-reset, `info["final_obs"]` and
@@ -33,7 +33,6 @@ from __future__ import annotations
 import enum
 import functools
 import importlib
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -44,9 +43,9 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.base import POSE_DIM, LeagueTaskEnv
-from league_ms.envs.geometry import nearest_symmetric_yaw, yaw_of
-from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.primitives import make_primitive
 from league_ms.envs.start_pool import StartStateError, StartStatePool
+from league_ms.envs.transitions import APPROACH_HEIGHT
 from league_ms.skills.layout import ObservationLayout
 from league_ms.skills.vec_env import GymVectorAdapter, StepResult, make_gym_vector_env
 from league_ms.symbolic.structs import LiftedOperator
@@ -90,13 +89,13 @@ class RewardMode(str, enum.Enum):
 
 
 class ApproachMode(str, enum.Enum):
-    """Transition primitive run at reset before the policy acts."""
+    """How the transition primitive runs at reset before the policy acts."""
 
     NONE = "none"
     SCRIPTED = "scripted"
-    """`ScriptedApproach`: 5-DoF waypoints (rise, above, down to the approach height)."""
+    """`ScriptedPrimitive`: 5-DoF waypoints (rise, over the goal, down to it)."""
     MOTION = "motion"
-    """`MotionApproach`: the OMPL approach of league_ms.motion (collision-free joint path)."""
+    """`MotionPrimitive`: an OMPL joint path (league_ms.motion), scripted where planning fails."""
 
 
 @dataclass
@@ -116,18 +115,13 @@ class SkillEnvConfig:
     terminate_on_success: bool = True
     """End the episode (terminated, no bootstrap) as soon as the effects hold."""
     approach: ApproachMode = ApproachMode.NONE
-    """Transition primitive at reset (skipped for pool rows recorded after an approach)."""
-    approach_height: float = 0.04
-    """TCP height above the approached object's pose (m; paper: 0.04)."""
-    approach_param: int = 0
-    """Which operator parameter's object the approach goes to (0: Pick's ?c)."""
+    """How the transition primitive the task declares for the operator runs at reset (skipped
+    for pool rows recorded after one): OMPL ("motion", scripted fallback), 5-DoF waypoints
+    ("scripted"), or not at all. Operators the task gives no primitive never run one."""
+    approach_height: float = APPROACH_HEIGHT
+    """Distance of the primitive's end from the object or placement position (m; paper: 0.04)."""
     approach_max_steps: int = 80
-    """Control steps the scripted approach may take before giving up (the env stays put)."""
-    approach_held: int | None = None
-    """The parameter of the object the gripper holds at the start (Place's ?c = 0), or None.
-    Set, the approach carries it to `approach_height` above its resting point on parameter
-    `approach_param`'s support, always with the scripted waypoints (`ScriptedApproach(held=)`;
-    the OMPL primitive is not wired to placement goals yet)."""
+    """Control steps the scripted primitive may take before giving up (the env stays put)."""
     action_bound: tuple[float, float, float, float, float] = (0.25, 0.25, 0.25, 0.5, 1.0)
     """Per-channel bound b of the skill's action box [-b, b] inside the 5-DoF box [-1, 1].
 
@@ -312,224 +306,12 @@ class SkillObservation:
 
 
 # ------------------------------------------------------------------------------------------
-# Transition primitives
+# Transition primitives (league_ms.envs.primitives)
 
 
 def gripper_hold_action(env: LeagueTaskEnv) -> torch.Tensor:
     """[N] normalised gripper action that keeps the gripper's current position target."""
-    ctrl = env.agent.controller.controllers["gripper"]
-    target = getattr(ctrl, "_target_qpos", None)
-    q = (target if target is not None else ctrl.qpos)[:, 0]
-    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
-    return (2.0 * (q - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
-
-
-class _ApproachWaypoints(WaypointSkill):
-    """Rise to the safe height, move above the object, descend to `height` above its pose."""
-
-    operator = "approach"
-
-    def __init__(
-        self,
-        env: LeagueTaskEnv,
-        param: int,
-        height: float,
-        yaw_period: float,
-        config: ScriptedSkillConfig | None = None,
-    ) -> None:
-        super().__init__(env, config)
-        self.param, self.height, self.yaw_period = param, height, yaw_period
-
-    def phases(self, s, args: torch.Tensor) -> list[Phase]:
-        c = self.cfg
-        obj = s.take(s.pose, args[:, self.param : self.param + 1])[:, 0]
-        _, ctrl_yaw = self.controller_target()
-        yaw = nearest_symmetric_yaw(ctrl_yaw, yaw_of(obj[:, 3:]), self.yaw_period)
-        goal = obj[:, :3] + torch.tensor([0.0, 0.0, self.height], device=obj.device)
-        high = goal.clone()
-        high[:, 2] = torch.clamp(high[:, 2], min=c.safe_height)
-        any_yaw = 2 * math.pi
-        open_ = control.GRIPPER_OPEN
-        return [
-            Phase(self._rise(s), ctrl_yaw, open_, 0.02, yaw_tol=any_yaw),
-            Phase(high, yaw, open_, 0.01),
-            Phase(goal, yaw, open_, 0.004, dwell=3, max_step=c.max_step / 2),
-            Phase(self._hold(s), yaw, open_, 1.0),
-        ]
-
-
-class _CarryWaypoints(WaypointSkill):
-    """Carry the held object (parameter `held`) to `height` above its resting point on the
-    support (parameter `param`, `env.support_top`), gripper closed: rise, above, down.
-
-    The paper's transition primitive for placing skills: "0.04 m higher than the ... placement
-    position of interest". Goals are corrected by the grasp offset (TCP minus object), so the
-    object's bottom, not the TCP, ends `height` above the support's top; the yaw is kept.
-    """
-
-    operator = "carry"
-
-    def __init__(
-        self,
-        env: LeagueTaskEnv,
-        param: int,
-        held: int,
-        height: float,
-        config: ScriptedSkillConfig | None = None,
-    ) -> None:
-        super().__init__(env, config)
-        self.param, self.held, self.height = param, held, height
-
-    def phases(self, s, args: torch.Tensor) -> list[Phase]:
-        c = self.cfg
-        obj = s.take(s.pose, args[:, self.held : self.held + 1])[:, 0, :3]
-        rest = self.env.support_top(s, args[:, self.param : self.param + 1])[:, 0]
-        goal = rest + (s.tcp[:, :3] - obj)
-        goal[:, 2] += self.height
-        high = goal.clone()
-        high[:, 2] = torch.clamp(high[:, 2], min=c.safe_height)
-        _, ctrl_yaw = self.controller_target()
-        any_yaw, closed = 2 * math.pi, control.GRIPPER_CLOSED
-        return [
-            Phase(self._rise(s), ctrl_yaw, closed, 0.02, yaw_tol=any_yaw),
-            Phase(high, ctrl_yaw, closed, 0.01, yaw_tol=any_yaw),
-            Phase(goal, ctrl_yaw, closed, 0.004, dwell=3, max_step=c.max_step / 2, yaw_tol=any_yaw),
-            Phase(self._hold(s), ctrl_yaw, closed, 1.0, yaw_tol=any_yaw),
-        ]
-
-
-class ScriptedApproach:
-    """A transition primitive on the 5-DoF controller: TCP to `height` above op's object.
-
-    The fallback of the motion-planned approach: no collision checking, straight waypoints at the
-    safe height, the grasp yaw of the task's scripted skill for this operator (its `yaw_period`,
-    else pi). Envs outside `mask` hold still meanwhile (their target and gripper stay put).
-    With `held` (the parameter of an object the gripper holds, e.g. Place's ?c) it carries that
-    object instead, to `height` above its resting point on parameter `param`'s support
-    (`_CarryWaypoints`).
-    """
-
-    def __init__(
-        self,
-        height: float = 0.04,
-        param: int = 0,
-        max_steps: int = 80,
-        yaw_period: float | None = None,
-        config: ScriptedSkillConfig | None = None,
-        held: int | None = None,
-    ) -> None:
-        self.height, self.param, self.max_steps = height, param, max_steps
-        self.yaw_period, self.config, self.held = yaw_period, config, held
-        self._skills: dict[int, WaypointSkill] = {}
-
-    def _skill(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> WaypointSkill:
-        key = id(env)
-        if key in self._skills:
-            return self._skills[key]
-        if self.held is not None:
-            self._skills[key] = _CarryWaypoints(
-                env, self.param, self.held, self.height, self.config
-            )
-        else:
-            period = self.yaw_period
-            if period is None:
-                name = env.ground_operators[int(op_ids[0])].name
-                scripted = env.scripted_skills().get(name)
-                period = float(getattr(scripted, "yaw_period", math.pi))
-            self._skills[key] = _ApproachWaypoints(
-                env, self.param, self.height, period, self.config
-            )
-        return self._skills[key]
-
-    def __call__(
-        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
-        skill = self._skill(env, op_ids)
-        skill.reset(mask)
-        args = env._op_args[env.ground_operator_ids(op_ids)]
-        last = 3
-        hold = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
-        hold[:, 4] = gripper_hold_action(env)
-        for _ in range(self.max_steps):
-            act = torch.where(mask[:, None], skill.act(args), hold)
-            env.step(act)
-            if bool(((skill.phase >= last) | ~mask).all()):
-                break
-        return mask & (skill.phase >= last)
-
-
-class MotionApproach:
-    """The OMPL transition primitive of league_ms.motion, to `height` above op's object.
-
-    Plans (optionally in worker processes) and executes collision-free joint paths, then the env
-    continues in its 5-DoF mode with the controller target resynced. Envs outside `mask` hold.
-    """
-
-    def __init__(
-        self, height: float = 0.04, param: int = 0, workers: int = 0, seed: int = 0
-    ) -> None:
-        from league_ms.motion import ApproachConfig, PlanningPool
-
-        self.config = ApproachConfig(height=height)
-        self.param = param
-        self.pool = PlanningPool(self.config, workers, seed)
-
-    def __call__(
-        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
-        from league_ms.motion import approach_requests, execute_approaches
-        from league_ms.motion.scene_model import pose_to_matrix
-
-        ids = env.ground_operator_ids(op_ids)
-        obj = env._op_args[ids][:, self.param]
-        world = env._object_poses_world()[torch.arange(env.num_envs, device=env.device), obj]
-        poses = np.stack([pose_to_matrix(w) for w in world.detach().cpu().numpy()])
-        which = mask.nonzero()[:, 0].tolist()
-        requests = approach_requests(env, poses, self.config, env_ids=which)
-        futures = self.pool.submit(requests)
-        plans: list[Any] = [None] * env.num_envs
-        for i, fut in zip(which, futures, strict=True):
-            plans[i] = fut
-        with _joint_actions(env):
-            reports = execute_approaches(env, plans, self.config)
-        env._invalidate()
-        reached = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-        for r in reports:
-            reached[r.env_idx] = bool(r.reached)
-        return reached & mask
-
-    def close(self) -> None:
-        self.pool.close()
-
-
-class _joint_actions:
-    """Let joint-position actions through LeagueTaskEnv's 5-DoF action mapping meanwhile.
-
-    LeagueTaskEnv maps every tensor action as a 5-DoF action while it is in 5-DoF mode; the
-    motion primitive switches the agent to pd_joint_pos and steps joint targets, so the mapping
-    is suspended for as long as it runs.
-    """
-
-    def __init__(self, env: LeagueTaskEnv) -> None:
-        self.env = env
-
-    def __enter__(self) -> None:
-        self.saved = self.env._five_dof
-        self.env._five_dof = False
-
-    def __exit__(self, *exc: object) -> None:
-        self.env._five_dof = self.saved
-
-
-def make_approach(cfg: SkillEnvConfig, seed: int = 0) -> Any:
-    """The transition primitive `cfg.approach` names (None for ApproachMode.NONE)."""
-    if cfg.approach is ApproachMode.NONE:
-        return None
-    if cfg.approach is ApproachMode.SCRIPTED or cfg.approach_held is not None:
-        return ScriptedApproach(
-            cfg.approach_height, cfg.approach_param, cfg.approach_max_steps, held=cfg.approach_held
-        )
-    return MotionApproach(cfg.approach_height, cfg.approach_param, seed=seed)
+    return control.gripper_hold_action(env.agent)
 
 
 # ------------------------------------------------------------------------------------------
@@ -568,7 +350,18 @@ class SkillEnv:
         self.device = env.device
         self.action_high = torch.tensor(cfg.action_bound, device=self.device)
         self.action_low = -self.action_high
-        self.approach = approach if approach is not None else make_approach(cfg, seed)
+        self.approach = (
+            approach
+            if approach is not None
+            else make_primitive(
+                env,
+                cfg.operator,
+                cfg.approach.value,
+                cfg.approach_height,
+                cfg.approach_max_steps,
+                seed,
+            )
+        )
         dev = self.device
         self.set_pool(pool)
         li = env.operators.index(self.operator)
@@ -677,7 +470,7 @@ class SkillEnv:
         )
 
     def close(self) -> None:
-        if isinstance(self.approach, MotionApproach):
+        if self.approach is not None and hasattr(self.approach, "close"):
             self.approach.close()
         self.env.close()
 

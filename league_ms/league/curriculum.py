@@ -38,8 +38,8 @@ from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import evaluate_goal, skill_proficiency
 from league_ms.league.execution import (
     ExecutionResult,
-    _Approaches,
     approach_settings,
+    make_primitives,
     try_solve_task,
 )
 from league_ms.league.runs import RunDir, RunError
@@ -263,7 +263,7 @@ def run_curriculum(
     state = load_state(run, cfg, buffers, env.device) if resume else CurriculumState()
     init_learners(env, cfg, state)
     skills = skill_policies(env, cfg, state)
-    approaches = _Approaches(cfg.execution)
+    approaches = make_primitives(cfg.execution, cfg.seed)
     cur = cfg.curriculum
     bar = tqdm(
         total=cur.budget_steps,
@@ -310,6 +310,7 @@ def run_curriculum(
                 trained.append(op)
             state.wall_s += time.perf_counter() - t0
             record = _round_record(state.round, state, results, trained)
+            record["primitives"] = approaches.stats()
             run.log(record)
             if cfg.eval.every_rounds and state.round % cfg.eval.every_rounds == 0:
                 ev = evaluate_goal(
@@ -332,5 +333,6 @@ def run_curriculum(
                 on_round(record)
     finally:
         bar.close()
+        approaches.close()
         env.close()
     return state

@@ -5,7 +5,8 @@ For every env (envs may differ in symbolic state, so each gets its own plan):
     x_Psi = PARSE(x);  plan = SEARCH(x_Psi, g, GROUND(O, Omega))
     for each ground operator w_l of the plan:
         s* = the simulator state now                       (recorded if the skill fails)
-        transition primitive: gripper to 0.04 m above w_l's object (operators that have one)
+        transition primitive: TCP to 0.04 m from w_l's object, or the held object to 0.04 m
+                from its placement position (what the task declares for lifted(w_l))
         roll out pi[lifted(w_l)] on EXTRACT(x, w_l) until w_l's effects hold or H steps
         verify: F(x_Psi^(l-1), w_l) is a subset of PARSE(x*)   (config.verify = "full"), or only
                 EFF+ hold and EFF- do not                      (config.verify = "effects")
@@ -24,29 +25,20 @@ still while the others go on. Alg. 2 leaves open what follows a failed skill; he
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import torch
 
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
-from league_ms.envs.skill_env import SkillEnvConfig, gripper_hold_action, make_approach
+from league_ms.envs.primitives import PRIMITIVE_MODES, Primitives
+from league_ms.envs.skill_env import gripper_hold_action
 from league_ms.envs.start_pool import _tree_map
+from league_ms.envs.transitions import APPROACH_HEIGHT
 from league_ms.league.skills import SkillPolicy
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundOperator
-
-DEFAULT_APPROACH_PARAMS: dict[str, int] = {"Pick": 0, "Pull": 0, "Push": 0, "CloseLid": 0}
-"""Operator -> parameter whose object the transition primitive approaches. Operators that start
-while holding an object (Place, Insert, InsertHolder) have none by default: they start where
-the preceding Pick ended. A task config can give them one (StackAtTarget: Place -> 1, its
-support); with a `carry_params` entry the primitive then carries the held object there."""
-
-DEFAULT_CARRY_PARAMS: dict[str, int] = {"Place": 0, "Insert": 0, "InsertHolder": 0}
-"""Operator -> parameter of the object it starts holding. Used only for operators that also
-have an `approach_params` entry: their primitive carries that object to `approach_height`
-above its resting point on the approached support (`ScriptedApproach(held=...)`)."""
 
 
 @dataclass(frozen=True)
@@ -63,17 +55,14 @@ class ExecutionConfig:
     """With on_failure="retry": replan when the failed operator's preconditions no longer hold."""
     verify: Literal["full", "effects"] = "full"
     """"full": F(x_{l-1}, w) subset of PARSE(x*) (paper); "effects": EFF+ hold, EFF- do not."""
-    approach: Literal["none", "scripted", "motion"] = "scripted"
-    """Transition primitive before a skill: none, 5-DoF waypoints, or the OMPL motion planner."""
-    approach_height: float = 0.04
-    """TCP height above the approached object (m; paper: 0.04)."""
-    approach_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_APPROACH_PARAMS))
-    """Operator -> index of the parameter whose object is approached."""
-    carry_params: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_CARRY_PARAMS))
-    """Operator -> index of the parameter it holds at the start; an operator in both tables gets
-    a carrying primitive (the paper's "placement position of interest"). It is always the
-    scripted waypoints: the OMPL primitive can model a held object (`approach_requests(held=)`)
-    but is not wired to placement goals yet."""
+    approach: Literal["none", "scripted", "motion"] = "motion"
+    """How the transition primitive that the task declares for each operator runs: an OMPL
+    joint path with the scripted waypoints as fallback ("motion"), the waypoints alone, or none
+    (league_ms.envs.primitives)."""
+    approach_height: float = APPROACH_HEIGHT
+    """Distance of the primitive's end from the object or placement position (m; paper: 0.04)."""
+    no_primitive: tuple[str, ...] = ()
+    """Operators that run without their primitive (an ablation)."""
     search: str = "astar"
     heuristic: str = "hmax"
 
@@ -84,8 +73,10 @@ class ExecutionConfig:
             raise ValueError(f"on_failure must be 'end' or 'retry', got {self.on_failure!r}")
         if self.verify not in ("full", "effects"):
             raise ValueError(f"verify must be 'full' or 'effects', got {self.verify!r}")
-        if self.approach not in ("none", "scripted", "motion"):
+        if self.approach not in PRIMITIVE_MODES:
             raise ValueError(f"approach must be none, scripted or motion, got {self.approach!r}")
+        if not 0.0 <= self.approach_height <= 0.2:
+            raise ValueError(f"approach_height must lie in [0, 0.2] m, got {self.approach_height}")
         if self.max_retries < 0:
             raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
 
@@ -136,50 +127,24 @@ def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperat
 
 
 def approach_settings(cfg: ExecutionConfig, operator: str) -> dict[str, Any]:
-    """The `SkillEnvConfig` approach fields that `cfg` gives lifted operator `operator`."""
-    param = cfg.approach_params.get(operator)
-    approach = cfg.approach if param is not None else "none"
+    """The `SkillEnvConfig` primitive fields that `cfg` gives lifted operator `operator`."""
     return {
-        "approach": approach,
+        "approach": "none" if operator in cfg.no_primitive else cfg.approach,
         "approach_height": cfg.approach_height,
-        "approach_param": param or 0,
-        "approach_held": cfg.carry_params.get(operator) if approach != "none" else None,
     }
 
 
-def build_approach(cfg: ExecutionConfig, operator: str) -> Any | None:
-    """The transition primitive `cfg` gives lifted operator `operator` (None: it has none);
-    the same one a SkillEnv of that operator runs at reset (`make_approach`)."""
-    return make_approach(SkillEnvConfig(operator=operator, **approach_settings(cfg, operator)))
-
-
-class _Approaches:
-    """The transition primitive per operator (built once per env, as they cache per env)."""
-
-    def __init__(self, cfg: ExecutionConfig) -> None:
-        self.cfg = cfg
-        self._by_operator: dict[str, Any] = {}
-
-    def __call__(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> None:
-        if self.cfg.approach == "none":
-            return
-        lifted = env._op_lifted[op_ids]
-        for li, op in enumerate(env.operators):
-            group = mask & (lifted == li)
-            if not bool(group.any()):
-                continue
-            if op.name not in self._by_operator:
-                self._by_operator[op.name] = build_approach(self.cfg, op.name)
-            primitive = self._by_operator[op.name]
-            if primitive is not None:
-                primitive(env, op_ids, group)
+def make_primitives(cfg: ExecutionConfig, seed: int = 0) -> Primitives:
+    """The transition primitives `cfg` runs, one per lifted operator, built on first use; the
+    same ones a SkillEnv of each operator runs at reset (`approach_settings`)."""
+    return Primitives(cfg.approach, cfg.approach_height, cfg.no_primitive, seed)
 
 
 def try_solve_task(
     env: Any,
     skills: Mapping[str, SkillPolicy],
     cfg: ExecutionConfig | None = None,
-    approaches: _Approaches | None = None,
+    approaches: Primitives | None = None,
 ) -> ExecutionResult:
     """Run Alg. 2 in every env of `env` (a LeagueTaskEnv, possibly wrapped) from its current state.
 
@@ -189,7 +154,7 @@ def try_solve_task(
     cfg = cfg or ExecutionConfig()
     base: LeagueTaskEnv = env.unwrapped
     n, dev = base.num_envs, base.device
-    approaches = approaches or _Approaches(cfg)
+    approaches = approaches or make_primitives(cfg)
     missing = sorted({op.name for op in base.operators} - set(skills))
     steps0 = base.elapsed_steps.clone()
 

@@ -79,6 +79,11 @@ class PlannerConfig:
     """Planner step size in rad; 0 keeps OMPL's default (0.2 x extent for RRTConnect)."""
     replans: int = 2
     """Extra searches after a dense-check failure (edges then checked at the dense spacing)."""
+    restart_after: float = 0.0
+    """Seconds after which an unfinished search starts over with a fresh tree, within
+    `time_limit` (0: never). Restarts cut RRTConnect's heavy tail where one tree got stuck, but
+    lose the progress of the trees that were escaping a narrow passage: on StowHammer's Pick
+    after a Pull, 4 x 0.25 s restarts found fewer paths than one 1 s search (1 of 3 vs 2 of 3)."""
 
     def __post_init__(self) -> None:
         if self.planner in UNSUPPORTED_PLANNERS:
@@ -177,24 +182,29 @@ def plan_joint_path(
 
     deadline = time.perf_counter() + cfg.time_limit
     message = ""
-    for attempt in range(cfg.replans + 1):
+    attempt = 0
+    while attempt <= cfg.replans:
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             break
         ss = _setup(checker, start, goals, cfg, dense_edges=attempt > 0)
         si = ss.getSpaceInformation()
         t0 = time.perf_counter()
+        budget = min(remaining, cfg.restart_after) if cfg.restart_after > 0 else remaining
         ptc = ob.plannerOrTerminationCondition(
-            ob.timedPlannerTerminationCondition(remaining),
+            ob.timedPlannerTerminationCondition(budget),
             ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()),
         )
         status = ss.solve(ptc)
         timings.plan += time.perf_counter() - t0
         if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION:
-            if status.getStatus() in (
+            timed_out = status.getStatus() in (
                 ob.PlannerStatus.TIMEOUT,
                 ob.PlannerStatus.APPROXIMATE_SOLUTION,
-            ):
+            )
+            if timed_out and deadline - time.perf_counter() > 0.01:
+                continue  # a restart: a fresh tree, the same attempt
+            if timed_out:
                 return MotionResult(
                     MotionStatus.TIMEOUT,
                     f"{cfg.planner} found no exact path within {cfg.time_limit:.3g} s "
@@ -234,6 +244,7 @@ def plan_joint_path(
             )
         pairs = checker.colliding_pairs(bad)
         message = f"dense re-check found a collision {pairs} on attempt {attempt + 1}"
+        attempt += 1
     return MotionResult(
         MotionStatus.NO_PATH if message else MotionStatus.TIMEOUT,
         message or f"time limit {cfg.time_limit:.3g} s spent before a checked path was found",

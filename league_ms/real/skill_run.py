@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from league_ms.league.execution import ExecutionConfig, build_approach
+from league_ms.league.execution import ExecutionConfig, make_primitives
 from league_ms.league.skills import SkillPolicy
 from league_ms.real.recording import record_trajectory
 from league_ms.real.trajectory import JointTrajectory
@@ -53,12 +53,10 @@ class SimSkillRunner:
             raise ValueError(f"SimSkillRunner drives one env, got num_envs={self.env.num_envs}")
         self.skills = dict(skills)
         self.config = config or ExecutionConfig()
-        self._approaches: dict[str, Any] = {}
+        self._primitives = make_primitives(self.config)
 
     def _approach(self, op: GroundOperator) -> Any:
-        if op.name not in self._approaches:
-            self._approaches[op.name] = build_approach(self.config, op.name)
-        return self._approaches[op.name]
+        return self._primitives.get(self.env, op.name)
 
     def run(self, op: GroundOperator, **meta: Any) -> SkillRun:
         env, cfg = self.env, self.config

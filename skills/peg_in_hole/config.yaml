@@ -12,12 +12,8 @@ execution:
   verify: full
   approach: scripted
   approach_height: 0.04
-  approach_params:
-    Pick: 0
-  carry_params:
-    Place: 0
-    Insert: 0
-    InsertHolder: 0
+  no_primitive:
+  - Insert
   search: astar
   heuristic: hmax
 curriculum:

@@ -12,13 +12,6 @@ execution:
   verify: full
   approach: scripted
   approach_height: 0.04
-  approach_params:
-    Pick: 0
-    Place: 1
-  carry_params:
-    Place: 0
-    Insert: 0
-    InsertHolder: 0
   search: astar
   heuristic: hmax
 curriculum:

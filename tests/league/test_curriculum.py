@@ -138,8 +138,11 @@ def test_skill_envs_get_the_execution_verify_and_the_pool_sampling() -> None:
     skill = _skill_env_config(cfg, "Place")
     assert (skill.sampling, skill.verify) == ("balanced", cfg.execution.verify)
     assert skill.horizon == cfg.execution.horizon
-    # StackAtTarget's Place carries its cube (parameter 0) above the support (parameter 1)
-    assert (skill.approach_param, skill.approach_held) == (1, 0)
-    assert _skill_env_config(cfg, "Pick").approach_held is None
+    # every operator runs its primitive the way the execution does
+    assert skill.approach.value == cfg.execution.approach
+    assert skill.approach_height == cfg.execution.approach_height
+    ablated = load_league_config("StackAtTarget-v0", None, ("execution.no_primitive=[Place]",))
+    assert _skill_env_config(ablated, "Place").approach.value == "none"
+    assert _skill_env_config(ablated, "Pick").approach.value == ablated.execution.approach
     with pytest.raises(ConfigError, match="pool_sampling"):
         load_league_config("StackAtTarget-v0", None, ("curriculum.pool_sampling=rare",))

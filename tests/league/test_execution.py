@@ -105,7 +105,7 @@ def test_place_approach_carries_the_held_cube_above_its_resting_point(env) -> No
     """Paper: the primitive goes 0.04 m above the *placement position*; for Place that is where
     the held cube would rest on ?s (target centre, cube top), its bottom 0.04 m above it."""
     h, height = env.config.cube_half_size, 0.04
-    cfg = ExecutionConfig(horizon=150, approach_params={"Pick": 0, "Place": 1})
+    cfg = ExecutionConfig(horizon=150, approach="scripted")
     starts = _place_starts(env, cfg)
     assert [str(op) for op, _ in starts] == ["Place(cube1, target)", "Place(cube2, cube1)"]
     for op, (pose, _tcp, grasped) in starts:
@@ -117,20 +117,25 @@ def test_place_approach_carries_the_held_cube_above_its_resting_point(env) -> No
 
 
 def test_without_a_place_approach_place_starts_where_pick_ended(env) -> None:
-    cfg = ExecutionConfig(horizon=150)  # the default table: Place has no primitive
-    assert "Place" not in cfg.approach_params
+    cfg = ExecutionConfig(horizon=150, approach="scripted", no_primitive=("Place",))
     for op, (pose, _tcp, _grasped) in _place_starts(env, cfg):
         cube, sup = (env.object_index[o.name] for o in op.objects)
         assert float((pose[cube, :2] - pose[sup, :2]).norm()) > 0.05, op
 
 
-def test_build_approach_carries_with_waypoints_even_under_motion() -> None:
-    from league_ms.envs.skill_env import ScriptedApproach
-    from league_ms.league.execution import build_approach
+def test_the_task_table_decides_which_primitive_runs(env) -> None:
+    from league_ms.envs.primitives import MotionPrimitive, ScriptedPrimitive
+    from league_ms.league.execution import make_primitives
 
-    cfg = ExecutionConfig(approach="motion", approach_params={"Pick": 0, "Place": 1})
-    carry = build_approach(cfg, "Place")
-    assert isinstance(carry, ScriptedApproach) and (carry.param, carry.held) == (1, 0)
-    assert build_approach(ExecutionConfig(), "Place") is None
-    assert build_approach(ExecutionConfig(approach="none"), "Pick") is None
-    assert build_approach(ExecutionConfig(), "Pick").held is None
+    motion = make_primitives(ExecutionConfig(approach="motion"))
+    try:
+        carry = motion.get(env, "Place")
+        assert isinstance(carry, MotionPrimitive)
+        assert isinstance(carry.fallback, ScriptedPrimitive)  # where OMPL finds no path
+        assert env.transitions["Place"].held == 0 and env.transitions["Place"].target == 1
+    finally:
+        motion.close()
+    skipped = make_primitives(ExecutionConfig(approach="scripted", no_primitive=("Place",)))
+    assert skipped.get(env, "Place") is None
+    assert isinstance(skipped.get(env, "Pick"), ScriptedPrimitive)
+    assert make_primitives(ExecutionConfig(approach="none")).get(env, "Pick") is None

@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from league_ms.envs.base import REST_QPOS
-from league_ms.envs.skill_env import ScriptedApproach, make_task_env
+from league_ms.envs.primitives import ScriptedPrimitive
+from league_ms.envs.skill_env import make_task_env
 from league_ms.league.skills import scripted_skills
 from league_ms.real.errors import MissingDependencyError, RobotError
 from league_ms.real.recording import record_trajectory
@@ -76,7 +77,7 @@ def test_sim_robot_reproduces_a_recorded_pick():
     ids, mask = env.ground_operator_ids(op), torch.tensor([True])
     skill = scripted_skills(env)["Pick"]
     with record_trajectory(env) as rec:
-        ScriptedApproach(0.04, 0)(env, ids, mask)
+        ScriptedPrimitive("Pick", 0.04)(env, ids, mask)
         skill.reset(env, mask)
         for _ in range(60):
             env.step(skill.act(env, ids, mask))

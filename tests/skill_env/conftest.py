@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from league_ms.envs.skill_env import ScriptedApproach, make_task_env
+from league_ms.envs.primitives import ScriptedPrimitive
+from league_ms.envs.skill_env import make_task_env
 from league_ms.envs.start_pool import (
     CollectConfig,
     StartStatePool,
@@ -31,7 +32,9 @@ def pick_pool(task_env) -> StartStatePool:
 
 @pytest.fixture(scope="session")
 def approached_pool(task_env, pick_pool) -> StartStatePool:
-    pool, dropped = approach_start_states(task_env, pick_pool, ScriptedApproach(), progress=False)
+    pool, dropped = approach_start_states(
+        task_env, pick_pool, ScriptedPrimitive("Pick"), progress=False
+    )
     assert dropped == 0
     return pool
 

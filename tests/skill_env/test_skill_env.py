@@ -7,9 +7,9 @@ import dataclasses
 import pytest
 import torch
 
+from league_ms.envs.primitives import MotionPrimitive
 from league_ms.envs.scripted import GRASP_PERIOD_CUBE, TopDownPick
 from league_ms.envs.skill_env import (
-    MotionApproach,
     RewardMode,
     SkillEnv,
     SkillEnvConfig,
@@ -133,7 +133,7 @@ def test_scripted_approach_runs_at_reset_for_raw_states(task_env, pick_pool):
 
 
 def test_motion_approach_at_reset(task_env, pick_pool):
-    primitive = MotionApproach(height=0.04)
+    primitive = MotionPrimitive("Pick", height=0.04)
     try:
         se = SkillEnv(task_env, pick_pool, SkillEnvConfig(approach="motion"), approach=primitive)
         sl = se.layout.slices()

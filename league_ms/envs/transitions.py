@@ -1,0 +1,143 @@
+"""What a task declares about its transition primitives (paper Sec. III-B).
+
+Before a skill's policy acts, a transition primitive brings the robot to `APPROACH_HEIGHT`
+(0.04 m) from "the object or placement position of interest that was identified by the task
+planning". Each task says, next to its operators, which parameter that is and where exactly the
+primitive ends, with one decorated method per operator:
+
+    @transition("Place", target=1, held=0)
+    def transition_place(self, s, args, height):
+        return carry_goal(s, args[:, 0], self.support_top(s, args[:, 1:2])[:, 0], height=height)
+
+`target` is the parameter whose object or placement position is of interest, `held` the
+parameter of an object the gripper holds when the operator starts (the primitive then carries
+it). An operator without a decorated method has no primitive. The methods return a
+`TransitionGoal` (TCP position and yaw in the robot base frame, the gripper command to hold);
+the executors (league_ms.envs.primitives) take it from there, with OMPL or with waypoints.
+
+This module is torch only, so task modules and the env base can import it freely.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from league_ms.envs import control
+from league_ms.envs.geometry import wrap_angle, yaw_of
+
+APPROACH_HEIGHT = 0.04
+"""Metres between the primitive's end and the object or placement position (the paper's 0.04)."""
+
+SAFE_HEIGHT = 0.14
+"""Default transit height of the scripted primitive (m above the table): clear of every object
+that lies on the table in the tasks."""
+
+
+@dataclass(frozen=True)
+class TransitionSpec:
+    """The transition primitive of one lifted operator."""
+
+    operator: str
+    target: int
+    """Parameter whose object or placement position is of interest."""
+    held: int | None = None
+    """Parameter of the object the gripper holds at the start (a carrying primitive), or None."""
+
+    def __post_init__(self) -> None:
+        if self.target < 0 or (self.held is not None and self.held < 0):
+            raise ValueError(f"transition of {self.operator}: parameters must be >= 0")
+        if self.held is not None and self.held == self.target:
+            raise ValueError(
+                f"transition of {self.operator}: the held object (parameter {self.held}) "
+                "cannot also be the placement target"
+            )
+
+    @property
+    def kind(self) -> str:
+        """ "carry" (the held object is carried to its placement position) or "approach"."""
+        return "carry" if self.held is not None else "approach"
+
+
+@dataclass
+class TransitionGoal:
+    """Where a transition primitive ends, per env (robot base frame, batched)."""
+
+    tcp_pos: torch.Tensor
+    """[N, 3] TCP goal position (m)."""
+    tcp_yaw: torch.Tensor
+    """[N] TCP goal yaw (rad); the gripper always points down (5-DoF control)."""
+    grip: float
+    """Gripper command held during the primitive: +1 open, 0 half open, -1 closed."""
+    transit_z: torch.Tensor | None = None
+    """[N] height the scripted primitive rises to before it moves over the goal (None: the
+    config's safe height). Set where something tall stands beside the goal (an open lid)."""
+    held_pos: torch.Tensor | None = None
+    """[N, 3] goal position of the held object's frame (carrying primitives), for checks."""
+    held_yaw: torch.Tensor | None = None
+    """[N] goal yaw of the held object."""
+
+
+def transition(
+    operator: str, target: int, held: int | None = None
+) -> Callable[[Callable], Callable]:
+    """Mark a LeagueTaskEnv method as the transition goal of lifted operator `operator`.
+
+    The method is called as `method(s: StepState, args: [N, arity] object indices, height: m)`
+    and returns a `TransitionGoal`; it is re-evaluated on every step of the scripted primitive,
+    so goals that depend on the grasp offset or on moving parts close the loop.
+    """
+    spec = TransitionSpec(operator, target, held)
+
+    def mark(fn: Callable) -> Callable:
+        fn._league_transition = spec  # type: ignore[attr-defined]
+        return fn
+
+    return mark
+
+
+def approach_goal(
+    point: torch.Tensor,
+    yaw: torch.Tensor,
+    height: float,
+    grip: float,
+    transit_z: torch.Tensor | None = None,
+) -> TransitionGoal:
+    """TCP `height` above `point` [N, 3] with yaw `yaw` [N], gripper at `grip`."""
+    up = torch.tensor([0.0, 0.0, height], device=point.device, dtype=point.dtype)
+    return TransitionGoal(point + up, yaw, grip, transit_z)
+
+
+def carry_goal(
+    tcp: torch.Tensor,
+    held: torch.Tensor,
+    rest: torch.Tensor,
+    height: float,
+    turn: torch.Tensor | None = None,
+    along: torch.Tensor | None = None,
+) -> TransitionGoal:
+    """Carry the held object (pose `held` [N, 7]) to `height` from its resting point `rest`
+    [N, 3], turned about the vertical by `turn` [N] (default 0), gripper closed.
+
+    `tcp` [N, 7] is the TCP pose now. `along` [N, 3] (unit) is the direction the object leaves
+    along to reach `height` (default straight up); a side insertion passes the hole axis
+    reversed. The grasp is rigid, so the TCP goal is the object goal plus the grasp offset
+    (TCP minus object) turned with it: the object, not the TCP, ends at the goal.
+    """
+    dev = held.device
+    if turn is None:
+        turn = torch.zeros(held.shape[0], device=dev)
+    if along is None:
+        along = torch.tensor([0.0, 0.0, 1.0], device=dev).expand_as(rest)
+    goal = rest + height * along
+    offset = tcp[:, :3] - held[:, :3]
+    c, s = torch.cos(turn), torch.sin(turn)
+    turned = torch.stack(
+        (c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1], offset[:, 2]),
+        -1,
+    )
+    tcp_yaw = wrap_angle(yaw_of(tcp[:, 3:]) + turn)
+    held_yaw = wrap_angle(yaw_of(held[:, 3:]) + turn)
+    return TransitionGoal(goal + turned, tcp_yaw, control.GRIPPER_CLOSED, None, goal, held_yaw)
