@@ -38,11 +38,14 @@ class CurriculumConfig:
     """Operators executed by the task's scripted skills and never trained (tests, ablations)."""
     frozen: tuple[str, ...] = ()
     """Operators whose skills, loaded from `init_skills`, are executed but never trained (their
-    failures are still counted). Why: with --init-skills the replay buffers start empty, so a
-    skill retrained from a handful of failure states forgets the rest (measured: the shipped
-    Pick fell from 1.0 to 0.32 proficiency after one round trained from one failure state)."""
+    failures are still counted): an ablation, or to keep a library bit for bit."""
     full_state: bool = False
     """Skills observe every object instead of EXTRACT(x, op) (the Symb+RL ablation)."""
+    rehearse_loaded: bool = True
+    """Skills loaded from `init_skills` also pool the start states where they *succeeded*, so
+    when one fails and is trained, its (empty) replay buffer fills from its usual starts as well
+    as the failure, and it keeps what it could do. Without it a loaded Pick retrained from one
+    failure state fell from proficiency 1.0 to 0.32 in one round."""
 
     def __post_init__(self) -> None:
         for name in ("episodes_per_round", "train_steps", "max_rounds", "budget_steps"):

@@ -265,6 +265,12 @@ def run_curriculum(
     skills = skill_policies(env, cfg, state)
     approaches = make_primitives(cfg.execution, cfg.seed)
     cur = cfg.curriculum
+    library = SkillLibrary(cfg.init_skills) if cfg.init_skills else None
+    rehearse = {
+        op.name
+        for op in env.operators
+        if cur.rehearse_loaded and library is not None and op.name in library
+    } - set(cur.frozen)
     bar = tqdm(
         total=cur.budget_steps,
         initial=min(state.env_steps, cur.budget_steps),
@@ -287,7 +293,9 @@ def run_curriculum(
                 n = env.num_envs
                 seeds = [cfg.seed * 1_000_000 + state.episodes + k for k in range(n)]
                 env.reset(seed=seeds if n > 1 else seeds[0])
-                res = try_solve_task(env, skills, cfg.execution, approaches)
+                res = try_solve_task(
+                    env, skills, cfg.execution, approaches, keep_success_states=bool(rehearse)
+                )
                 results.append(res)
                 state.episodes += n
                 state.env_steps += res.env_steps
@@ -296,6 +304,13 @@ def run_curriculum(
             planless = any(res.plan_errors for res in results)
             state.converged_streak = 0 if (failures or planless) else state.converged_streak + 1
             state.converged = state.converged_streak >= cur.converge_rounds
+            # -- a loaded skill also pools the starts where it succeeds (rehearsal)
+            for a in (a for res in results for a in res.attempts):
+                if a.operator in rehearse and a.state is not None:
+                    pool = state.pools.setdefault(
+                        a.operator, StartStatePool.for_env(env, a.operator, max_size=cur.pool_size)
+                    )
+                    pool.add(a.state, [a.ground_op], approached=False, source="rehearse")
             # -- train every skill that failed at least once, from its failure states
             trained: list[str] = []
             for op in sorted({f.operator for f in failures} - set(cur.scripted) - set(cur.frozen)):

@@ -25,7 +25,7 @@ still while the others go on. Alg. 2 leaves open what follows a failed skill; he
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import torch
@@ -105,6 +105,9 @@ class SkillAttempt:
     steps: int
     reward: float
     """R_psi at the end of the attempt, in [0, 1] (1 exactly when the effects hold)."""
+    state: dict | None = field(default=None, repr=False)
+    """Simulator + task state before the skill started (batch of 1, CPU); kept for successful
+    attempts only where `try_solve_task(keep_success_states=True)`."""
 
 
 @dataclass
@@ -145,11 +148,13 @@ def try_solve_task(
     skills: Mapping[str, SkillPolicy],
     cfg: ExecutionConfig | None = None,
     approaches: Primitives | None = None,
+    keep_success_states: bool = False,
 ) -> ExecutionResult:
     """Run Alg. 2 in every env of `env` (a LeagueTaskEnv, possibly wrapped) from its current state.
 
     `skills` maps lifted operator names to policies. Steps go through the wrappers of `env` (so a
-    video recorder sees them); the transition primitives step the unwrapped env.
+    video recorder sees them); the transition primitives step the unwrapped env. With
+    `keep_success_states`, successful attempts keep their start state too (rehearsal pools).
     """
     cfg = cfg or ExecutionConfig()
     base: LeagueTaskEnv = env.unwrapped
@@ -223,7 +228,10 @@ def try_solve_task(
             verified = bool(held[i]) and (
                 cfg.verify == "effects" or _expected_holds(base, op, start_atoms[i], atoms[i])
             )
-            attempts.append(SkillAttempt(op.name, op, i, verified, int(t[i]), float(reward[i])))
+            kept = start_states[i] if verified and keep_success_states else None
+            attempts.append(
+                SkillAttempt(op.name, op, i, verified, int(t[i]), float(reward[i]), kept)
+            )
             if verified:
                 stage[i] += 1
                 if stage[i] == len(plans[i]):

@@ -146,3 +146,27 @@ def test_skill_envs_get_the_execution_verify_and_the_pool_sampling() -> None:
     assert _skill_env_config(ablated, "Pick").approach.value == ablated.execution.approach
     with pytest.raises(ConfigError, match="pool_sampling"):
         load_league_config("StackAtTarget-v0", None, ("curriculum.pool_sampling=rare",))
+
+
+def test_a_loaded_skill_rehearses_the_starts_where_it_succeeds(tmp_path) -> None:
+    """With --init-skills the replay buffers start empty: a loaded skill that fails once must
+    not be trained on that one state alone, so its successful starts are pooled as well."""
+    cfg = replace(
+        TINY,
+        init_skills="skills/stack_at_target",
+        execution=ExecutionConfig(horizon=60, approach="scripted"),
+        curriculum=replace(TINY.curriculum, episodes_per_round=2, train_steps=20),
+        eval=EvalConfig(every_rounds=0),
+    )
+    run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(cfg))
+    state = run_curriculum(cfg, run, progress=False)
+    (rnd,) = run.metrics()
+    wins = rnd["skills"]["Pick"]["successes"]
+    assert wins >= 2  # the shipped Pick picks both cubes of an episode
+    sources = [e.source for e in state.pools["Pick"].entries]
+    assert sources.count("rehearse") == wins
+    assert sources.count("round1") == rnd["failures"].get("Pick", 0)
+    off = replace(cfg, curriculum=replace(cfg.curriculum, rehearse_loaded=False))
+    run_off = RunDir.create(tmp_path / "off", TINY.task, "league", 0, dump_config(off))
+    state_off = run_curriculum(off, run_off, progress=False)
+    assert all(e.source != "rehearse" for p in state_off.pools.values() for e in p.entries)
