@@ -1,18 +1,20 @@
 """`league-ms` command line: a thin dispatcher; each subcommand is a typed config + a function.
 
 Subcommands are imported lazily, so `league-ms plan` does not pay for importing the simulator.
-tyro parses the arguments of the chosen subcommand only (tyro at the edge, nowhere else).
+tyro parses the arguments of the chosen subcommand only (tyro at the edge, nowhere else), and is
+itself imported lazily: `league-ms plan` with plain arguments is parsed from `PlanConfig`'s
+fields without it (`_plan_config`), so planning a small task takes about as long as starting
+Python; `--help` and anything unusual go to tyro as before.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated
-
-import tyro
+from typing import Annotated, Any
 
 # name -> (module, config class, entry function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
@@ -62,13 +64,20 @@ BENCH: dict[str, tuple[str, str, str, str]] = {
 }
 
 
+def _positional() -> Any:
+    """tyro's Positional marker; PlanConfig's annotations are evaluated only when tyro parses."""
+    import tyro
+
+    return tyro.conf.Positional
+
+
 @dataclass(frozen=True)
 class PlanConfig:
     """Plan a PDDL problem with the league_ms planner."""
 
-    domain: Annotated[str, tyro.conf.Positional]
+    domain: Annotated[str, _positional()]
     """path of the PDDL domain file"""
-    problem: Annotated[str, tyro.conf.Positional]
+    problem: Annotated[str, _positional()]
     """path of the PDDL problem file"""
     search: str = "astar"
     """search algorithm: astar, gbfs or bfs"""
@@ -77,7 +86,83 @@ class PlanConfig:
     node_limit: int | None = None
     """stop with PlanningTimeout after this many expanded nodes"""
     time_limit: float | None = None
-    """stop with PlanningTimeout after this many seconds"""
+    """stop with PlanningTimeout after this many seconds (grounding and search together)"""
+    memory_limit: float | None = None
+    """stop with PlanningTimeout once the process's resident memory exceeds this many MB"""
+    plan_out: str | None = None
+    """also write the plan to this file in the IPC format, one (action obj ...) per line"""
+    validate: bool = True
+    """replay the plan with the independent validator before printing it (exit 3 if invalid)"""
+
+
+_POSITIONAL = ("domain", "problem")
+
+
+def _plan_config(argv: Sequence[str]) -> PlanConfig | None:
+    """PlanConfig from plain `plan` arguments without importing tyro; None for anything else
+    (`--help`, an unknown or malformed option), which then goes to tyro.
+
+    Accepts what tyro accepts for these fields: `--name VALUE`, `--name=VALUE`, `None` for the
+    optional ones, `--validate` / `--no-validate`; `_` and `-` alike in names.
+    """
+    fields = {f.name: f for f in dataclasses.fields(PlanConfig)}
+    values: dict[str, Any] = {}
+    positional: list[str] = []
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        i += 1
+        if not arg.startswith("--"):
+            if arg.startswith("-") and arg != "-":
+                return None
+            positional.append(arg)
+            continue
+        name, eq, value = arg[2:].partition("=")
+        name = name.replace("-", "_")
+        if name.startswith("no_") and name[3:] in fields and not eq:
+            if fields[name[3:]].type != "bool":
+                return None
+            values[name[3:]] = False
+            continue
+        field = fields.get(name)
+        if field is None or name in _POSITIONAL or name in values:
+            return None
+        if field.type == "bool":
+            if eq:
+                return None
+            values[name] = True
+            continue
+        if not eq:
+            if i >= len(args):
+                return None
+            value = args[i]
+            i += 1
+        parsed = _parse_value(field.type, value)
+        if parsed is _INVALID:
+            return None
+        values[name] = parsed
+    if len(positional) != len(_POSITIONAL):
+        return None
+    return PlanConfig(*positional, **values)
+
+
+_INVALID = object()
+
+
+def _parse_value(annotation: str, value: str) -> Any:
+    optional = annotation.endswith(" | None")
+    base = annotation.removesuffix(" | None")
+    if optional and value == "None":
+        return None
+    try:
+        if base == "int":
+            return int(value)
+        if base == "float":
+            return float(value)
+    except ValueError:
+        return _INVALID
+    return value if base == "str" else _INVALID
 
 
 def plan_main(cfg: PlanConfig) -> int:
@@ -94,6 +179,7 @@ def plan_main(cfg: PlanConfig) -> int:
             heuristic=cfg.heuristic,
             node_limit=cfg.node_limit,
             time_limit=cfg.time_limit,
+            memory_limit=cfg.memory_limit,
         )
     except (OSError, PDDLError, ValueError) as e:
         print(f"league-ms plan: error: {e}", file=sys.stderr)
@@ -101,6 +187,20 @@ def plan_main(cfg: PlanConfig) -> int:
     except (PlanningFailure, PlanningTimeout) as e:
         print(f"league-ms plan: no plan: {e}", file=sys.stderr)
         return 1
+    from league_ms.symbolic.validate import steps_of, validate_plan, write_plan
+
+    if cfg.validate:
+        check = validate_plan(domain, problem, steps_of(result.plan))
+        if not check.valid:
+            print(f"league-ms plan: error: invalid plan: {check.error}", file=sys.stderr)
+            return 3
+    if cfg.plan_out is not None:
+        try:
+            with open(cfg.plan_out, "w") as f:
+                f.write(write_plan(result.plan))
+        except OSError as e:
+            print(f"league-ms plan: error: {e}", file=sys.stderr)
+            return 2
     print(f"plan ({len(result.plan)} steps) for {problem.name} [{cfg.search} + {cfg.heuristic}]:")
     for i, op in enumerate(result.plan, 1):
         print(f"  {i:2d}. {op}")
@@ -108,6 +208,7 @@ def plan_main(cfg: PlanConfig) -> int:
         f"length {len(result.plan)}, expanded {result.expanded}, generated {result.generated}, "
         f"ground operators {result.num_ground_operators}, grounding "
         f"{result.grounding_time_s * 1e3:.2f} ms, search {result.search_time_s * 1e3:.2f} ms"
+        + (", valid" if cfg.validate else "")
     )
     return 0
 
@@ -139,13 +240,20 @@ def _dispatch(table: dict[str, tuple[str, str, str, str]], argv: Sequence[str], 
         return 2
     module_name, config_name, entry_name, _ = table[name]
     module = importlib.import_module(module_name)
+    import tyro
+
     cfg = tyro.cli(getattr(module, config_name), args=rest, prog=f"{prog} {name}")
     result = getattr(module, entry_name)(cfg)
     return result if isinstance(result, int) else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return _dispatch(COMMANDS, sys.argv[1:] if argv is None else argv, "league-ms")
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args and args[0] == "plan":
+        cfg = _plan_config(args[1:])
+        if cfg is not None:
+            return plan_main(cfg)
+    return _dispatch(COMMANDS, args, "league-ms")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""The symbolic interface of league_ms: pure Python + torch, no simulator imports."""
+"""The symbolic interface of league_ms: pure Python, no simulator imports.
+
+torch is imported only inside the batched PARSE and the classifiers, so the planner
+(`league-ms plan`) starts without it.
+"""
 
 from league_ms.symbolic.grounding import bindings, ground
 from league_ms.symbolic.parse import AtomIndex, parse

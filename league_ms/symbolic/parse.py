@@ -10,12 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from league_ms.symbolic.grounding import bindings
 from league_ms.symbolic.structs import GroundAtom, Object, Predicate
+
+if TYPE_CHECKING:  # torch is imported where a tensor is made, so the planner never loads it
+    import torch
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,8 @@ class AtomIndex:
 
     def row_to_atoms(self, row: torch.Tensor) -> frozenset[GroundAtom]:
         """One env's row of the parse tensor as the set of true ground atoms."""
+        import torch
+
         if row.ndim != 1 or row.shape[0] != len(self.atoms):
             raise ValueError(
                 f"expected a row of {len(self.atoms)} atoms, got shape {tuple(row.shape)}"
@@ -52,6 +55,8 @@ class AtomIndex:
         return frozenset(self.atoms[i] for i in idx)
 
     def atoms_to_row(self, atoms: Iterable[GroundAtom]) -> torch.Tensor:
+        import torch
+
         row = torch.zeros(len(self.atoms), dtype=torch.bool)
         for a in atoms:
             row[self.column(a)] = True
@@ -72,6 +77,8 @@ def parse(
 
     Pass a prebuilt `index` to skip re-enumerating the atoms on every step.
     """
+    import torch
+
     index = index or AtomIndex.build(objects, predicates)
     if not index.atoms:
         raise ValueError("parse: no ground atoms (no predicates, or no objects of their types)")

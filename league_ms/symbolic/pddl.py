@@ -23,6 +23,7 @@ says `(not (= ?a ?b))`.
 
 from __future__ import annotations
 
+import bisect
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -51,6 +52,8 @@ ROOT_TYPE = ROOT_TYPE_NAME
 SUPPORTED_REQUIREMENTS = (":strips", ":typing", ":equality", ":negative-preconditions")
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+_TOKEN = re.compile(r";[^\n]*|[()]|[^\s();]+")
+_NEWLINE = re.compile(r"\n")
 
 
 class PDDLError(ValueError):
@@ -108,23 +111,29 @@ class Problem:
 # Tokenizer and s-expressions
 
 
-@dataclass(frozen=True)
 class _Token:
-    text: str
-    line: int
-    column: int
+    """A word or parenthesis with its position (plain slots: a file has thousands of them)."""
 
-    @property
-    def lower(self) -> str:
-        return self.text.lower()
+    __slots__ = ("column", "line", "lower", "text")
+
+    def __init__(self, text: str, line: int, column: int) -> None:
+        self.text = text
+        self.line = line
+        self.column = column
+        self.lower = text.lower()
+
+    def __repr__(self) -> str:
+        return f"_Token({self.text!r}, {self.line}, {self.column})"
 
 
-@dataclass(frozen=True)
 class _List:
     """A parenthesised s-expression; `open` is the '(' token (its position names the list)."""
 
-    open: _Token
-    items: tuple[_Node, ...]
+    __slots__ = ("items", "open")
+
+    def __init__(self, open: _Token, items: tuple[_Node, ...]) -> None:
+        self.open = open
+        self.items = items
 
     @property
     def line(self) -> int:
@@ -151,27 +160,20 @@ class _Reader:
         return PDDLError(self.file, where.line, where.column, message)
 
     def tokens(self) -> list[_Token]:
+        text = self.text
+        starts = [0]
+        starts += [m.end() for m in _NEWLINE.finditer(text)]
         out: list[_Token] = []
-        text, n = self.text, len(self.text)
-        i, line, col = 0, 1, 1
-        while i < n:
-            c = text[i]
-            if c == "\n":
-                i, line, col = i + 1, line + 1, 1
-            elif c.isspace():
-                i, col = i + 1, col + 1
-            elif c == ";":
-                while i < n and text[i] != "\n":
-                    i += 1
-            elif c in "()":
-                out.append(_Token(c, line, col))
-                i, col = i + 1, col + 1
-            else:
-                start = i
-                while i < n and not text[i].isspace() and text[i] not in "();":
-                    i += 1
-                out.append(_Token(text[start:i], line, col))
-                col += i - start
+        line, next_start = 1, starts[1] if len(starts) > 1 else len(text) + 1
+        for m in _TOKEN.finditer(text):
+            word = m.group()
+            if word[0] == ";":
+                continue
+            pos = m.start()
+            if pos >= next_start:
+                line = bisect.bisect_right(starts, pos)
+                next_start = starts[line] if line < len(starts) else len(text) + 1
+            out.append(_Token(word, line, pos - starts[line - 1] + 1))
         return out
 
     def forms(self) -> list[_Node]:

@@ -1,0 +1,5 @@
+(define (problem blowup)
+  (:domain blowup)
+  (:objects o7 o8 o9 o10 o11 o12)
+  (:init)
+  (:goal (done)))

@@ -1,0 +1,5 @@
+(define (problem self-link)
+  (:domain links)
+  (:objects t1 t2 - node)
+  (:init (free t1) (free t2))
+  (:goal (linked t1 t1)))

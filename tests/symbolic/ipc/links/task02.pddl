@@ -1,0 +1,5 @@
+(define (problem self-link-and-tag)
+  (:domain links)
+  (:objects t1 t2 t3 - node)
+  (:init (free t1) (free t2))
+  (:goal (and (tagged t1) (linked t2 t1) (tagged t2))))

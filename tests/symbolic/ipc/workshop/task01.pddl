@@ -1,0 +1,6 @@
+; take-hammer, fix-bench, fix p1, fix p2, put-back hammer (the goal names the constant hammer)
+(define (problem two-parts)
+  (:domain workshop)
+  (:objects p1 p2 - part)
+  (:init (on-bench hammer))
+  (:goal (and (fixed p1) (fixed p2) (on-bench hammer))))
