@@ -173,9 +173,9 @@ def load_skills(env: Any, source: str, fallback_scripted: bool = False) -> dict[
         return scripted_skills(env)
     root = Path(source)
     full_state = False
-    if (root / "skills").is_dir():  # a run directory: its config says what the skills observe
-        if (root / "config.yaml").is_file():
-            full_state = load_config(root / "config.yaml", LeagueConfig).curriculum.full_state
+    if (root / "config.yaml").is_file():  # the training run's config: what the skills observe
+        full_state = load_config(root / "config.yaml", LeagueConfig).curriculum.full_state
+    if (root / "skills").is_dir():  # a run directory
         root = root / "skills"
     library = SkillLibrary(root)
     skills: dict[str, Any] = {}
@@ -216,8 +216,14 @@ class EvalCLIConfig:
     scripted_fallback: bool = False
 
 
-def _exec_config(task_id: str, horizon: int | None):
-    league = load_league_config(task_id, None)
+def _exec_config(task_id: str, horizon: int | None, skills: str = "scripted"):
+    """How to execute `skills`: as the run that trained them did (its config.yaml beside the
+    library or the run's skills/ folder), else as the task's shipped config says."""
+    trained = Path(skills) / "config.yaml"
+    if skills != "scripted" and trained.is_file():
+        league = load_config(trained, LeagueConfig)
+    else:
+        league = load_league_config(task_id, None)
     return league.execution if horizon is None else replace(league.execution, horizon=horizon)
 
 
@@ -227,7 +233,7 @@ def eval_main(cfg: EvalCLIConfig) -> int:
     from league_ms.league.video import record_frames, write_video
 
     task_id = resolve_task(cfg.task)
-    exec_cfg = _exec_config(task_id, cfg.horizon)
+    exec_cfg = _exec_config(task_id, cfg.horizon, cfg.skills)
     kwargs: dict[str, Any] = {}
     if cfg.video:
         kwargs = {"render_mode": "rgb_array", "render_backend": "cpu"}
@@ -287,7 +293,7 @@ def solve_main(cfg: SolveConfig) -> int:
     from league_ms.league.video import record_frames, write_video
 
     task_id = resolve_task(cfg.task)
-    exec_cfg = _exec_config(task_id, cfg.horizon)
+    exec_cfg = _exec_config(task_id, cfg.horizon, cfg.skills)
     kwargs: dict[str, Any] = {"goal": cfg.goal}
     if cfg.video:
         kwargs.update(render_mode="rgb_array", render_backend="cpu")
@@ -377,7 +383,7 @@ def demo_main(cfg: DemoConfig) -> int:
             file=sys.stderr,
         )
         return 2
-    exec_cfg = _exec_config(task_id, None)
+    exec_cfg = _exec_config(task_id, None, cfg.skills)
     out = Path(cfg.out)
     kwargs: dict[str, Any] = {}
     if cfg.video:
