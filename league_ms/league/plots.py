@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -90,5 +90,35 @@ def plot_episode_progress(
     ax.set_ylabel("task progress")
     ax.set_ylim(0, 1.05)
     ax.set_title(title or "task progress per episode")
+    ax.legend(loc="lower right")
+    return _save(fig, out)
+
+
+def plot_runs_progress(
+    curves: Mapping[str, Sequence[dict[str, Any]]], out: str | Path, title: str = ""
+) -> Path:
+    """Evaluated task progress vs env steps of several runs in one plot (the paper's Fig. 7:
+    MakeCoffee from scratch vs from the StowHammer skills), mean +- std of each evaluation."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, records in curves.items():
+        evals = [r for r in records if r.get("kind") == "eval"]
+        if not evals:
+            continue
+        steps = [r["step"] for r in evals]
+        mean = [r["progress_mean"] for r in evals]
+        std = [r.get("progress_std", 0.0) for r in evals]
+        (line,) = ax.plot(steps, mean, "o-", ms=3, label=label)
+        ax.fill_between(
+            steps,
+            [m - s for m, s in zip(mean, std, strict=True)],
+            [m + s for m, s in zip(mean, std, strict=True)],
+            color=line.get_color(),
+            alpha=0.15,
+        )
+    ax.set_xlabel("env steps (this task)")
+    ax.set_ylabel("task progress (evaluation)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title or "task progress")
+    ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     return _save(fig, out)
