@@ -7,6 +7,7 @@ torch is imported only inside the batched PARSE and the classifiers, so the plan
 from league_ms.symbolic.grounding import bindings, ground
 from league_ms.symbolic.parse import AtomIndex, parse
 from league_ms.symbolic.structs import (
+    EitherType,
     GroundAtom,
     GroundOperator,
     LiftedAtom,
@@ -21,6 +22,7 @@ from league_ms.symbolic.structs import (
 
 __all__ = [
     "AtomIndex",
+    "EitherType",
     "GroundAtom",
     "GroundOperator",
     "LiftedAtom",
@@ -55,6 +57,7 @@ from league_ms.symbolic.search import (
     SearchTask,
     plan_task,
 )
+from league_ms.symbolic.validate import Validation, read_plan, validate_plan
 
 __all__ += [
     "Domain",
@@ -64,11 +67,14 @@ __all__ += [
     "Problem",
     "SearchResult",
     "SearchTask",
+    "Validation",
     "parse_domain",
     "parse_problem",
     "plan_task",
     "read_domain",
+    "read_plan",
     "read_problem",
+    "validate_plan",
     "write_domain",
     "write_problem",
 ]

@@ -244,6 +244,7 @@ class _Schema:
         self.free = [i for i in range(self.n) if i not in covered]
         self.static_neg: list[Callable[[Sequence[int]], Fact]] = []
         self.plans: dict[int | None, list[_Step]] = {}
+        self.decided: dict[int, list[tuple[int, int, bool]]] = {}
 
     def plan(self, trigger: int | None, static: set[int]) -> list[_Step]:
         """Join order after binding precondition `trigger` (None: no trigger): greedily the
@@ -273,8 +274,13 @@ class _Schema:
         return steps
 
     def trigger_constraints(self, trigger: int) -> list[tuple[int, int, bool]]:
-        bound = {t for t in self.pre[trigger][1] if t >= 0}
-        return [c for c in self.constraints if _both_bound(c, bound)]
+        """The (in)equalities decided by binding precondition `trigger` alone."""
+        cached = self.decided.get(trigger)
+        if cached is None:
+            bound = {t for t in self.pre[trigger][1] if t >= 0}
+            cached = [c for c in self.constraints if _both_bound(c, bound)]
+            self.decided[trigger] = cached
+        return cached
 
 
 def _both_bound(c: tuple[int, int, bool], bound: set[int]) -> bool:

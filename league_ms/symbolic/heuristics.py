@@ -12,7 +12,9 @@ unit operator costs:
   (as Fast Downward's FF). Not admissible; the default for greedy best-first search.
 
 `INF` marks a state from which the goal is unreachable even without deletes: a dead end that
-every search prunes.
+every search prunes. Negative preconditions and negative goals are relaxed away as well (the
+masks `SearchTask.pre` and `.goal` hold the positive conditions only), which keeps h_max
+admissible.
 """
 
 from __future__ import annotations
