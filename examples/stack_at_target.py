@@ -1,11 +1,16 @@
-"""StackAtTarget with LEAGUE: train on a small budget, evaluate every goal, save a video.
+"""StackAtTarget with LEAGUE, the first thing to run.
 
-python examples/stack_at_target.py --budget 20000
+python examples/stack_at_target.py
+    the shipped skills: a few seeded episodes, task progress, a plot and an mp4
+python examples/stack_at_target.py --train 200000
+    learn StackAtTarget from scratch first (hours on 2 cores), then the same
 """
+
+import sys
 
 import tyro
 
 from league_ms.league.example import ExampleConfig, run_example
 
 if __name__ == "__main__":
-    run_example("StackAtTarget", tyro.cli(ExampleConfig))
+    sys.exit(run_example("StackAtTarget", tyro.cli(ExampleConfig)))

@@ -1,11 +1,16 @@
-"""StowHammer with LEAGUE: train on a small budget, evaluate every goal, save a video.
+"""StowHammer with LEAGUE, the first thing to run.
 
-python examples/stow_hammer.py --budget 20000
+python examples/stow_hammer.py
+    the shipped skills: a few seeded episodes, task progress, a plot and an mp4
+python examples/stow_hammer.py --train 200000
+    learn StowHammer from scratch first (hours on 2 cores), then the same
 """
+
+import sys
 
 import tyro
 
 from league_ms.league.example import ExampleConfig, run_example
 
 if __name__ == "__main__":
-    run_example("StowHammer", tyro.cli(ExampleConfig))
+    sys.exit(run_example("StowHammer", tyro.cli(ExampleConfig)))

@@ -21,7 +21,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 import sys
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -88,7 +88,7 @@ class RealSession:
     def __init__(self, cfg: RealConfig) -> None:
         from league_ms.envs.base import REST_QPOS
         from league_ms.envs.skill_env import make_task_env
-        from league_ms.league.commands import load_league_config, load_skills, resolve_task, snake
+        from league_ms.league.commands import _exec_config, load_skills, resolve_task, snake
         from league_ms.perception import Perceiver, load_perception_config
         from league_ms.perception.sources import ImageFolderSource, RealSenseSource
         from league_ms.real.bindings import required_objects, resolve_bindings
@@ -132,9 +132,8 @@ class RealSession:
             else:
                 self.robot = FrankaRobot(FrankaConfig(cfg.robot_ip or ""))
         self._closers.append(self.robot)
-        execution = load_league_config(self.task_id, None).execution
-        if cfg.horizon is not None:
-            execution = replace(execution, horizon=cfg.horizon)
+        # the skills run as the run that trained them ran them (its primitives, horizon)
+        execution = _exec_config(self.task_id, cfg.horizon, cfg.skills)
         self.out_dir = Path(cfg.out) if cfg.out else default_out_dir(self.task_id)
         self.loop_config = RealLoopConfig(
             max_steps=cfg.max_steps,
