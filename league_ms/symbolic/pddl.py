@@ -654,7 +654,17 @@ def parse_problem(text: str, domain: Domain, file: str = "<string>") -> Problem:
     """Parse a PDDL problem text against `domain`; `file` names it in error messages."""
     r = _Reader(text, file)
     _, name_tok, sections = r.define("problem")
-    by_key = _keyword_sections(r, sections, (":domain", ":objects", ":init", ":goal"), ())
+    by_key = _keyword_sections(
+        r, sections, (":domain", ":requirements", ":objects", ":init", ":goal"), ()
+    )
+    for sec in by_key.get(":requirements", []):  # allowed in problems too; checked, not needed
+        for node in sec.items[1:]:
+            if not isinstance(node, _Token) or node.lower not in SUPPORTED_REQUIREMENTS:
+                raise r.error(
+                    node,
+                    f"unsupported requirement {getattr(node, 'text', '(...)')!r} "
+                    f"(supported: {', '.join(SUPPORTED_REQUIREMENTS)})",
+                )
     if ":domain" not in by_key:
         raise r.error(name_tok, f"problem {name_tok.text}: missing (:domain NAME)")
     dsec = by_key[":domain"][0]

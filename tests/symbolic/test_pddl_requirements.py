@@ -147,3 +147,14 @@ def test_unsupported_problem_constructs_are_refused(case: str) -> None:
         parse_problem(text, d, file="prob.pddl")
     assert message in err.value.message, err.value.message
     assert str(err.value).startswith("prob.pddl:") and "\n" not in str(err.value)
+
+
+def test_a_problem_may_repeat_supported_requirements_but_not_others() -> None:
+    d = parse_domain(_domain(":strips :typing"))
+    text = "(define (problem q) (:domain d) (:requirements {}) (:init (r)) (:goal (r)))"
+    assert (
+        parse_problem(text.format(":strips :typing"), d).goal
+        == parse_problem(text.format(":strips"), d).init
+    )
+    with pytest.raises(PDDLError, match="unsupported requirement ':fluents'"):
+        parse_problem(text.format(":fluents"), d)
