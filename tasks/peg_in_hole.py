@@ -303,7 +303,7 @@ class PegInHoleEnv(LeagueTaskEnv):
         """TCP `height` above peg ?p's centre, open, fingers across the peg (the grasp yaw,
         modulo a half turn, nearest the controller's)."""
         peg = s.take(s.pose, args[:, :1])[:, 0]
-        target_yaw = yaw_of(control.arm_target_pose(self.agent).q)
+        target_yaw = yaw_of(self.arm_target()[1])
         yaw = nearest_symmetric_yaw(target_yaw, yaw_of(peg[:, 3:]), GRASP_PERIOD_PEG)
         return approach_goal(peg[:, :3], yaw, height, control.GRIPPER_OPEN)
 

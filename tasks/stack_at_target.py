@@ -286,7 +286,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         """TCP `height` above cube ?c's centre, open, at the cube's grasp yaw nearest the
         controller's (a cube's top-down grasp repeats every quarter turn)."""
         cube = s.take(s.pose, args[:, :1])[:, 0]
-        target_yaw = yaw_of(control.arm_target_pose(self.agent).q)
+        target_yaw = yaw_of(self.arm_target()[1])
         yaw = nearest_symmetric_yaw(target_yaw, yaw_of(cube[:, 3:]), GRASP_PERIOD_CUBE)
         return approach_goal(cube[:, :3], yaw, height, control.GRIPPER_OPEN)
 

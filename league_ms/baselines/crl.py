@@ -25,6 +25,7 @@ from league_ms.baselines.config import CRLConfig, baselines_config
 from league_ms.baselines.flat_env import FlatTaskEnv, StartChoice
 from league_ms.baselines.sac import run_flat_sac
 from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.plan_runner import PlanRunner
 from league_ms.league.config import LeagueConfig
 from league_ms.league.runs import RunDir
 from league_ms.league.skills import scripted_skills
@@ -85,54 +86,27 @@ def record_ladder(
     recording the state at the start of every stage. An env whose scripted skill does not reach
     its effects within `horizon` steps stops recording (its earlier rows are kept)."""
     skills = scripted_skills(env)
-    names = [op.name for op in env.operators]
-    n, dev = env.num_envs, env.device
+    n = env.num_envs
     rows: list[dict] = []
     remaining: list[torch.Tensor] = []
-    steps = 0
+
+    def record(idx: torch.Tensor, ops: list) -> None:
+        rows.append(env.get_state_dict(idx))
+        remaining.append(
+            torch.tensor([len(runner.plans[i]) - runner.cursor[i] for i in idx.tolist()])
+        )
+
+    runner = PlanRunner(env, skills, None, horizon, record)
     bar = tqdm(total=episodes, desc="CRL ladder", unit="episode", disable=not progress)
     done_eps = 0
     while done_eps < episodes:
         env.reset(seed=[seed + done_eps + k for k in range(n)] if n > 1 else seed + done_eps)
         env.get_info()
-        steps0 = env.elapsed_steps.clone()
-        plans = [[env.ground_operator_index[op] for op in env.oracle_plan(i)] for i in range(n)]
-        length = torch.tensor([len(p) for p in plans], device=dev)
-        width = max(1, int(length.max()))
-        plan = torch.tensor([p + [0] * (width - len(p)) for p in plans], device=dev)
-        cursor = torch.zeros(n, dtype=torch.long, device=dev)
-        t = torch.zeros(n, dtype=torch.long, device=dev)
-        alive = length > 0
-        starting = alive.clone()
-        arange = torch.arange(n, device=dev)
-        while bool(alive.any()):
-            cur = plan[arange, cursor.clamp(max=width - 1)]
-            lifted = env._op_lifted[cur]
-            if bool(starting.any()):
-                idx = starting.nonzero()[:, 0]
-                rows.append(env.get_state_dict(idx))
-                remaining.append((length - cursor)[idx].cpu())
-                for li, name in enumerate(names):
-                    group = starting & (lifted == li)
-                    if bool(group.any()):
-                        skills[name].reset(env, group)
-                t[starting] = 0
-                starting[:] = False
-            action = torch.zeros((n, 5), device=dev)
-            for li, name in enumerate(names):
-                group = alive & (lifted == li)
-                if bool(group.any()):
-                    a = skills[name].act(env, cur, group).to(dev)
-                    action = torch.where(group[:, None], a, action)
-            _, _, _, _, info = env.step(action)
-            t += 1
-            reached = alive & env.effects_hold(cur, info["atoms"])
-            cursor += reached.long()
-            alive &= (cursor < length) & (t < horizon)
-            starting = reached & alive
-        steps += int((env.elapsed_steps - steps0).sum())
+        runner.load([env.oracle_plan(i) for i in range(n)])
+        runner.run()
         done_eps += n
         bar.update(n)
+    steps = int(runner.policy_steps.sum())
     bar.close()
     if not rows:
         raise LadderError(f"{type(env).__name__}: no stage-start state recorded in {episodes} eps")

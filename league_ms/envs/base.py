@@ -39,10 +39,6 @@ How to add a task (see tasks/stack_at_target.py for a complete one)
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -57,17 +53,23 @@ from mani_skill.utils.structs import Pose
 
 from league_ms.envs import control
 from league_ms.envs.geometry import quat_apply, quat_multiply
-from league_ms.envs.transitions import TransitionGoal, TransitionSpec
-from league_ms.symbolic.grounding import ground
-from league_ms.symbolic.parse import AtomIndex
-from league_ms.symbolic.pddl import Domain, Problem, read_domain, read_problem
-from league_ms.symbolic.structs import GroundAtom, GroundOperator, Object, Predicate, Task
-
-POSE_DIM = 7
-"""Position (3) + wxyz quaternion (4), robot base frame: the first features of every x(o)."""
-
-SHAPED_REWARD_CAP = 0.99
-"""Shaped rewards are capped here, so R_psi = 1 holds exactly when the effects hold."""
+from league_ms.envs.symbolic_env import (  # noqa: F401  (the task-authoring API, re-exported)
+    POSE_DIM,
+    SHAPED_REWARD_CAP,
+    FeatureLayout,
+    StepState,
+    SymbolicTaskMixin,
+    TaskDefinitionError,
+    TaskEnvConfig,
+    TaskPlanError,
+    TaskSymbols,
+    _select_rows,
+    classifier,
+    load_task_symbols,
+    operator_reward,
+    task_progress,
+)
+from league_ms.envs.transitions import transition  # noqa: F401
 
 ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
 """Where the Panda stands (ManiSkill's tabletop convention; the table top is z = 0)."""
@@ -78,209 +80,28 @@ REST_QPOS = np.array(
 """Panda rest configuration (ManiSkill's `rest` keyframe); TCP pointing down, fingers open."""
 
 
-def task_progress(
-    stage: torch.Tensor, stage_reward: torch.Tensor, plan_len: torch.Tensor
-) -> torch.Tensor:
-    """Task progress (paper Sec. IV-B), the one definition every method reports.
-
-    (completed plan operators + R_psi of the operator being executed) / plan length, in [0, 1]:
-    the summed rewards of the plan's stages, normalised. `stage` counts the plan operators whose
-    effects were reached in order; once stage == plan_len the progress is 1. Plan-free methods
-    are scored along the env's oracle plan. An empty plan (goal true at the start) gives 1.
-    """
-    length = plan_len.clamp(min=1).to(stage_reward.dtype)
-    r = torch.where(stage >= plan_len, torch.zeros_like(stage_reward), stage_reward)
-    progress = (stage.to(stage_reward.dtype) + r) / length
-    return torch.where(plan_len > 0, progress.clamp(0.0, 1.0), torch.ones_like(progress))
-
-
-class TaskDefinitionError(ValueError):
-    """A task's PDDL files and its Python bindings disagree (missing classifier, object, ...)."""
-
-
-class TaskPlanError(RuntimeError):
-    """The oracle planner found no plan for an env's parsed initial state and goal."""
-
-
-# --------------------------------------------------------------------------------------------
-# Declarations used by task subclasses
-
-
-@dataclass(frozen=True)
-class FeatureLayout:
-    """The type-specific part of x(o), after the 7 pose values: named blocks with sizes."""
-
-    extras: tuple[tuple[str, int], ...] = ()
-
-    @property
-    def dim(self) -> int:
-        return POSE_DIM + sum(n for _, n in self.extras)
-
-    def slice(self, name: str) -> slice:
-        """Where feature block `name` ('pose' or an extra) sits inside x(o)."""
-        if name == "pose":
-            return slice(0, POSE_DIM)
-        start = POSE_DIM
-        for block, n in self.extras:
-            if block == name:
-                return slice(start, start + n)
-            start += n
-        raise KeyError(f"feature {name!r} is not in layout {['pose', *dict(self.extras)]}")
-
-
-def classifier(predicate: str) -> Callable[[Callable], Callable]:
-    """Mark a LeagueTaskEnv method as the batched classifier c_psi of PDDL predicate `predicate`."""
-
-    def mark(fn: Callable) -> Callable:
-        fn._league_classifier = predicate  # type: ignore[attr-defined]
-        return fn
-
-    return mark
-
-
-def operator_reward(operator: str) -> Callable[[Callable], Callable]:
-    """Mark a LeagueTaskEnv method as the shaped reward of lifted operator `operator`."""
-
-    def mark(fn: Callable) -> Callable:
-        fn._league_reward = operator  # type: ignore[attr-defined]
-        return fn
-
-    return mark
-
-
-@dataclass
-class TaskEnvConfig:
-    """Settings shared by every LEAGUE task (task configs subclass this)."""
-
-    robot_init_qpos_noise: float = 0.02
-    """Std-dev (rad) of the Gaussian noise added to the Panda's rest joints at reset."""
-    plan_search: str = "astar"
-    """Search used for the oracle plan behind `task_progress` (see league_ms.symbolic.search)."""
-    plan_heuristic: str = "hmax"
-    """Heuristic of that search."""
-    max_plan_len: int = 16
-    """Capacity of the per-env plan buffer; a longer oracle plan raises TaskPlanError."""
-
-
-@dataclass
-class StepState:
-    """Everything the classifiers and rewards read, computed once per env step (batched)."""
-
-    pose: torch.Tensor
-    """[N, n_objects, 7] object poses in the robot base frame (wxyz quaternions)."""
-    tcp: torch.Tensor
-    """[N, 7] TCP pose in the robot base frame."""
-    gripper_opening: torch.Tensor
-    """[N] finger opening in [0, 1] (1 = fully open)."""
-    gripper_command: torch.Tensor
-    """[N] how far the last action told the gripper to open, in [0, 1]: the gripper controller's
-    finger target mapped linearly over its range (0 = the closing command -1, 1 = fully open).
-    Rewards for letting go read this rather than `gripper_opening`: fingers squeezing an object
-    stall on it, so the measured opening is flat (about half open on a 4 cm cube) over most of
-    the gripper channel and gives an exploring policy no hint that opening pays."""
-    grasped: torch.Tensor
-    """[N, n_objects] bool: the Panda grasps the object (contact-force test)."""
-    extra: dict[str, torch.Tensor] = field(default_factory=dict)
-    """Task-specific batched quantities (velocities, derived frames, ...)."""
-    env_arange: torch.Tensor = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        self.env_arange = torch.arange(self.pose.shape[0], device=self.pose.device)[:, None]
-
-    @property
-    def num_envs(self) -> int:
-        return self.pose.shape[0]
-
-    def take(self, t: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        """Gather per-object values: t [N, n_obj, ...], idx [B, K] (B in {1, N}) -> [N, K, ...]."""
-        return t[self.env_arange, idx]
-
-
-@dataclass(frozen=True)
-class TaskSymbols:
-    """A task's PDDL definition: the domain and one problem per named goal (same objects)."""
-
-    domain: Domain
-    problems: dict[str, Problem]
-    objects: tuple[Object, ...]
-    """Sorted by name: the object order of features, poses and index tensors."""
-
-
-@functools.cache
-def load_task_symbols(pddl_dir: Path) -> TaskSymbols:
-    """Read `domain.pddl` and every other `*.pddl` (a goal named by its stem) in `pddl_dir`."""
-    pddl_dir = Path(pddl_dir)
-    domain_file = pddl_dir / "domain.pddl"
-    if not domain_file.is_file():
-        raise TaskDefinitionError(f"no domain.pddl in {pddl_dir}")
-    domain = read_domain(domain_file)
-    problems = {
-        p.stem: read_problem(p, domain)
-        for p in sorted(pddl_dir.glob("*.pddl"))
-        if p.name != "domain.pddl"
-    }
-    if not problems:
-        raise TaskDefinitionError(f"{pddl_dir} has a domain but no problem (goal) files")
-    object_sets = {name: frozenset(p.task.objects) for name, p in problems.items()}
-    first_name, first = next(iter(object_sets.items()))
-    for name, objs in object_sets.items():
-        if objs != first:
-            raise TaskDefinitionError(
-                f"{pddl_dir}: problem {name!r} declares objects {sorted(map(str, objs))}, but "
-                f"{first_name!r} declares {sorted(map(str, first))}; all goals of a task must "
-                "share one object set"
-            )
-    return TaskSymbols(domain, problems, tuple(sorted(first)))
-
-
 # --------------------------------------------------------------------------------------------
 # The environment base class
 
 
-class LeagueTaskEnv(BaseEnv):
+class LeagueTaskEnv(SymbolicTaskMixin, BaseEnv):
     """Base of all LEAGUE tasks; see the module docstring for how to add one.
 
     Extra constructor arguments (besides BaseEnv's): `goal` (a problem name from PDDL_DIR, default
     TRAIN_GOAL), `config` (a TaskEnvConfig subclass instance) and `control_mode` which defaults
     to "pd_ee_5dof" (the paper's 5-DoF action, league_ms.envs.control); any ManiSkill Panda mode
     such as "pd_ee_target_delta_pose" or "pd_joint_delta_pos" is passed through unchanged.
+    The symbols, rewards and oracle plan come from SymbolicTaskMixin (league_ms.envs.symbolic_env).
     """
 
     SUPPORTED_ROBOTS: ClassVar[list[str]] = ["panda"]
     SUPPORTED_REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
-    PDDL_DIR: ClassVar[Path]
-    TRAIN_GOAL: ClassVar[str] = "train"
-    FEATURE_LAYOUTS: ClassVar[Mapping[str, FeatureLayout]] = {}
-    CONFIG_CLASS: ClassVar[type[TaskEnvConfig]] = TaskEnvConfig
     RENDER_CAMERA_EYE: ClassVar[tuple[float, float, float]] = (0.35, -0.5, 0.45)
     """Where the 512x512 human render camera sits (world frame) ..."""
     RENDER_CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (-0.02, 0.0, 0.02)
     """... and the point it looks at."""
-    _classifier_methods: ClassVar[dict[str, str]] = {}
-    _reward_methods: ClassVar[dict[str, str]] = {}
-    _transition_methods: ClassVar[dict[str, tuple[str, TransitionSpec]]] = {}
 
     agent: Panda
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        classifiers: dict[str, str] = {}
-        rewards: dict[str, str] = {}
-        transitions: dict[str, tuple[str, TransitionSpec]] = {}
-        for klass in reversed(cls.__mro__):
-            for attr, value in vars(klass).items():
-                if hasattr(value, "_league_classifier"):
-                    classifiers[value._league_classifier] = attr
-                if hasattr(value, "_league_reward"):
-                    rewards[value._league_reward] = attr
-                if hasattr(value, "_league_transition"):
-                    transitions[value._league_transition.operator] = (
-                        attr,
-                        value._league_transition,
-                    )
-        cls._classifier_methods = classifiers
-        cls._reward_methods = rewards
-        cls._transition_methods = transitions
 
     def __init__(
         self,
@@ -291,27 +112,9 @@ class LeagueTaskEnv(BaseEnv):
         control_mode: str | None = control.FIVE_DOF_CONTROL_MODE,
         **kwargs: Any,
     ) -> None:
-        self.config = config if config is not None else self.CONFIG_CLASS()
-        if not isinstance(self.config, self.CONFIG_CLASS):
-            raise TypeError(
-                f"{type(self).__name__} needs a {self.CONFIG_CLASS.__name__} config, got "
-                f"{type(self.config).__name__}"
-            )
-        self.symbols = load_task_symbols(Path(self.PDDL_DIR))
-        self.goal_names: tuple[str, ...] = tuple(self.symbols.problems)
-        self.goal_name = goal if goal is not None else self.TRAIN_GOAL
-        if self.goal_name not in self.symbols.problems:
-            raise TaskDefinitionError(
-                f"{type(self).__name__}: unknown goal {self.goal_name!r}; goals in "
-                f"{self.PDDL_DIR}: {list(self.goal_names)}"
-            )
+        self._init_symbolic(goal, config)
         self._five_dof = control_mode == control.FIVE_DOF_CONTROL_MODE
-        self._setup_symbols()
-        self._cache_version = 0
-        self._state_cache: tuple[int, StepState] | None = None
-        self._atoms_cache: tuple[int, torch.Tensor] | None = None
-        self._plan_pending: torch.Tensor | None = None
-        self._plan_cache: dict[tuple[bytes, str], list[GroundOperator]] = {}
+        self._arm_drive: tuple[torch.Tensor, torch.Tensor] | None = None
         super().__init__(
             *args,
             robot_uids=robot_uids,
@@ -323,119 +126,14 @@ class LeagueTaskEnv(BaseEnv):
                 self.num_envs
             )
 
-    # ----------------------------------------------------------------------------------------
-    # Symbolic set-up (once per env instance)
-
-    def _setup_symbols(self) -> None:
-        domain = self.symbols.domain
-        self.objects: tuple[Object, ...] = self.symbols.objects
-        self.object_index: dict[str, int] = {o.name: i for i, o in enumerate(self.objects)}
-        self.types = domain.types
-        missing = sorted(set(domain.predicates) - set(self._classifier_methods))
-        if missing:
-            raise TaskDefinitionError(
-                f"{type(self).__name__}: no @classifier for predicate(s) {missing} of domain "
-                f"{domain.name}"
-            )
-        missing = sorted(set(domain.operators) - set(self._reward_methods))
-        if missing:
-            raise TaskDefinitionError(
-                f"{type(self).__name__}: no @operator_reward for operator(s) {missing} of domain "
-                f"{domain.name}"
-            )
-        for o in self.objects:
-            self.feature_layout(o)  # raises early when a type has no layout
-        for name, (_, spec) in self._transition_methods.items():
-            op = domain.operators.get(name)
-            if op is None:
-                continue  # a shared base declares it for tasks whose domains have it
-            arity = len(op.parameters)
-            if spec.target >= arity or (spec.held is not None and spec.held >= arity):
-                raise TaskDefinitionError(
-                    f"{type(self).__name__}: @transition of {name} names parameter "
-                    f"{max(spec.target, spec.held or 0)}, but {name} has {arity}"
-                )
-        self.predicates: tuple[Predicate, ...] = tuple(
-            p.with_classifier(functools.partial(_classify_one, p.name))
-            for p in domain.predicates.values()
-        )
-        self.operators = tuple(domain.operators.values())
-        self.atom_index = AtomIndex.build(self.objects, self.predicates)
-        self.ground_operators: tuple[GroundOperator, ...] = tuple(
-            ground(self.objects, self.operators)
-        )
-        self.ground_operator_index = {op: i for i, op in enumerate(self.ground_operators)}
-
     def _setup_device_tables(self) -> None:
-        """Index tensors on self.device: predicate blocks, ground-operator masks, goal masks."""
+        """The symbolic tables (SymbolicTaskMixin) and the robot base transform, on self.device."""
+        self._setup_symbolic_tables()
         dev = self.device
-        self._pred_blocks: list[tuple[str, int, int, list[torch.Tensor]]] = []
-        start = 0
-        atoms = self.atom_index.atoms
-        for pred in self.predicates:
-            end = start
-            while end < len(atoms) and atoms[end].predicate.name == pred.name:
-                end += 1
-            if end == start:
-                continue
-            args = [
-                torch.tensor(
-                    [self.object_index[a.objects[i].name] for a in atoms[start:end]], device=dev
-                )[None]
-                for i in range(pred.arity)
-            ]
-            self._pred_blocks.append((self._classifier_methods[pred.name], start, end, args))
-            start = end
-        n_ops, n_atoms = len(self.ground_operators), len(self.atom_index)
-        max_arity = max((len(op.objects) for op in self.ground_operators), default=0)
-        lifted_names = [op.name for op in self.operators]
-        self._op_lifted = torch.tensor(
-            [lifted_names.index(op.name) for op in self.ground_operators], device=dev
-        )
-        op_args = torch.zeros((n_ops, max(max_arity, 1)), dtype=torch.long)
-        add = torch.zeros((n_ops, n_atoms), dtype=torch.bool)
-        dele = torch.zeros((n_ops, n_atoms), dtype=torch.bool)
-        for g, op in enumerate(self.ground_operators):
-            for i, o in enumerate(op.objects):
-                op_args[g, i] = self.object_index[o.name]
-            add[g] = self.atom_index.mask(op.add_effects)
-            dele[g] = self.atom_index.mask(op.delete_effects - op.add_effects)
-        self._op_args, self._op_add, self._op_del = op_args.to(dev), add.to(dev), dele.to(dev)
-        self._goal_masks = {
-            name: self.atom_index.mask(p.goal).to(dev) for name, p in self.symbols.problems.items()
-        }
         self._base_p = torch.tensor(ROBOT_BASE_POSE.p, dtype=torch.float32, device=dev)
         q = torch.tensor(ROBOT_BASE_POSE.q, dtype=torch.float32, device=dev)
         self._base_q_inv = q * torch.tensor([1.0, -1.0, -1.0, -1.0], device=dev)
         self._base_rotated = not torch.allclose(q, torch.tensor([1.0, 0, 0, 0], device=dev))
-        n = self.num_envs
-        self._grasp_stale = torch.zeros(n, dtype=torch.bool, device=dev)
-        self._grasp_known = torch.zeros((n, len(self.objects)), dtype=torch.bool, device=dev)
-        self.plan_ops = torch.zeros((n, self.config.max_plan_len), dtype=torch.long, device=dev)
-        self.plan_len = torch.ones(n, dtype=torch.long, device=dev)
-        self.plan_stage = torch.zeros(n, dtype=torch.long, device=dev)
-
-    def feature_layout(self, obj: Object | str) -> FeatureLayout:
-        """x(o)'s layout for an object (by its type, else the nearest ancestor type with one)."""
-        o = obj if isinstance(obj, Object) else self.objects[self.object_index[obj]]
-        for t in o.type.ancestors:
-            if t.name in self.FEATURE_LAYOUTS:
-                return self.FEATURE_LAYOUTS[t.name]
-        raise TaskDefinitionError(
-            f"{type(self).__name__}: no FeatureLayout for type {o.type} of object {o} (or any "
-            f"of its ancestors {[t.name for t in o.type.ancestors]})"
-        )
-
-    @property
-    def goal(self) -> frozenset[GroundAtom]:
-        return self.symbols.problems[self.goal_name].goal
-
-    def set_goal(self, goal_name: str) -> None:
-        """Switch the task goal: `success` follows at once, the oracle plan (and so the task
-        progress) from each env's next reset."""
-        if goal_name not in self.symbols.problems:
-            raise TaskDefinitionError(f"unknown goal {goal_name!r}; goals: {list(self.goal_names)}")
-        self.goal_name = goal_name
 
     # ----------------------------------------------------------------------------------------
     # ManiSkill hooks
@@ -495,69 +193,6 @@ class LeagueTaskEnv(BaseEnv):
                 action = control.limit_target_lead(action, target.p, tcp.p)
         return super()._step_action(action)
 
-    # ----------------------------------------------------------------------------------------
-    # Hooks for task subclasses
-
-    def _load_task_scene(self, options: dict) -> None:
-        raise NotImplementedError
-
-    def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
-        raise NotImplementedError
-
-    def _object_poses_world(self) -> torch.Tensor:
-        """[N, n_objects, 7] world poses in `self.objects` order."""
-        raise NotImplementedError
-
-    def _object_grasped(self) -> torch.Tensor:
-        """[N, n_objects] bool; default: nothing is graspable."""
-        return torch.zeros((self.num_envs, len(self.objects)), dtype=torch.bool, device=self.device)
-
-    def _feature_extras(self) -> dict[str, torch.Tensor]:
-        """Object name -> [N, d] type-specific features (layout order); default: none."""
-        return {}
-
-    def _step_state_extra(self, pose: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Task-specific quantities to cache in StepState.extra (given base-frame poses)."""
-        return {}
-
-    def scripted_skills(self, config: Any = None) -> dict[str, Any]:
-        """Lifted operator name -> privileged scripted skill (league_ms.envs.scripted)."""
-        raise NotImplementedError(f"{type(self).__name__} defines no scripted skills")
-
-    def support_top(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
-        """[N, K, 3] resting point of a placed object on supports `sup` (tasks with Place)."""
-        raise NotImplementedError(f"{type(self).__name__} has no placement supports")
-
-    @property
-    def transitions(self) -> dict[str, TransitionSpec]:
-        """Lifted operator -> its transition primitive, as the task declares it (`@transition`);
-        operators missing here have none."""
-        ops = self.symbols.domain.operators
-        return {name: spec for name, (_, spec) in self._transition_methods.items() if name in ops}
-
-    def transition_goal(
-        self, operator: str, args: torch.Tensor, height: float, s: StepState | None = None
-    ) -> TransitionGoal:
-        """Where the transition primitive of `operator` ends for ground arguments `args`
-        ([N, arity] object indices), `height` from the object or placement position."""
-        if operator not in self.transitions:
-            raise KeyError(f"{type(self).__name__} declares no transition primitive for {operator}")
-        attr, _ = self._transition_methods[operator]
-        return getattr(self, attr)(s if s is not None else self.step_state(), args, height)
-
-    def _task_state(self) -> dict[str, torch.Tensor]:
-        """Non-simulator task state ([N, ...] tensors) that save/restore must carry."""
-        return {}
-
-    def _set_task_state(self, state: Mapping[str, torch.Tensor], env_idx: torch.Tensor) -> None:
-        """Restore `_task_state()` entries (batch = len(env_idx)) into envs env_idx."""
-
-    # ----------------------------------------------------------------------------------------
-    # Features and atoms (cached per step)
-
-    def _invalidate(self) -> None:
-        self._cache_version += 1
-
     def step_state(self) -> StepState:
         """The StepState of the current simulator state (computed at most once per step)."""
         if self._state_cache is not None and self._state_cache[0] == self._cache_version:
@@ -595,209 +230,6 @@ class LeagueTaskEnv(BaseEnv):
             return torch.cat([quat_apply(q_inv, p), quat_multiply(q_inv, world[..., 3:])], -1)
         return torch.cat([p, world[..., 3:]], -1)
 
-    def current_atoms(self) -> torch.Tensor:
-        """bool [N, n_atoms] ground atoms of the current state (columns: self.atom_index)."""
-        if self._atoms_cache is not None and self._atoms_cache[0] == self._cache_version:
-            return self._atoms_cache[1]
-        s = self.step_state()
-        out = torch.empty(
-            (self.num_envs, len(self.atom_index)), dtype=torch.bool, device=self.device
-        )
-        for method, start, end, args in self._pred_blocks:
-            vals = getattr(self, method)(s, *args)
-            out[:, start:end] = vals.reshape(self.num_envs, -1)
-        self._atoms_cache = (self._cache_version, out)
-        return out
-
-    def object_features(self) -> dict[str, torch.Tensor]:
-        """x(o) for every object: name -> [N, dim] (pose in the robot base frame, then extras)."""
-        s = self.step_state()
-        extras = self._feature_extras()
-        out = {}
-        for i, o in enumerate(self.objects):
-            parts = [s.pose[:, i]]
-            if o.name in extras:
-                parts.append(extras[o.name])
-            x = torch.cat(parts, dim=-1)
-            want = self.feature_layout(o).dim
-            if x.shape[-1] != want:
-                raise TaskDefinitionError(
-                    f"x({o}) has {x.shape[-1]} values, its layout says {want}"
-                )
-            out[o.name] = x
-        return out
-
-    def symbolic_state(self, env_idx: int = 0) -> frozenset[GroundAtom]:
-        """One env's parsed symbolic state x_Psi (paper Eq. 1) as a frozenset of ground atoms."""
-        return self.atom_index.row_to_atoms(self.current_atoms()[env_idx].cpu())
-
-    def task(self, env_idx: int = 0, goal_name: str | None = None) -> Task:
-        """The planning task of one env: its objects, parsed initial atoms and a goal."""
-        goal = self.symbols.problems[goal_name or self.goal_name].goal
-        return Task(frozenset(self.objects), self.symbolic_state(env_idx), goal)
-
-    # ----------------------------------------------------------------------------------------
-    # Operators: effects and rewards
-
-    def ground_operator_ids(
-        self, op: GroundOperator | Sequence[GroundOperator] | torch.Tensor
-    ) -> torch.Tensor:
-        """[N] long ids into `self.ground_operators` (one op for all envs, one per env, or ids)."""
-        if isinstance(op, torch.Tensor):
-            ids = op.to(self.device, torch.long).reshape(-1)
-        elif isinstance(op, GroundOperator):
-            ids = torch.full((self.num_envs,), self._op_id(op), device=self.device)
-        else:
-            ids = torch.tensor([self._op_id(o) for o in op], device=self.device)
-        if ids.shape[0] != self.num_envs:
-            raise ValueError(
-                f"need one ground operator per env ({self.num_envs}), got {ids.shape[0]}"
-            )
-        return ids
-
-    def operator_args(
-        self, op: GroundOperator | Sequence[GroundOperator] | torch.Tensor
-    ) -> torch.Tensor:
-        """[N, max_arity] object indices (into self.objects) of each env's ground operator;
-        columns past an operator's arity are 0 padding."""
-        return self._op_args[self.ground_operator_ids(op)]
-
-    def goal_holds(
-        self, atoms: torch.Tensor | None = None, goal_name: str | None = None
-    ) -> torch.Tensor:
-        """bool [N]: every atom of the goal (default: the env's goal) holds."""
-        atoms = self.current_atoms() if atoms is None else atoms
-        return (atoms | ~self._goal_masks[goal_name or self.goal_name]).all(-1)
-
-    def _op_id(self, op: GroundOperator) -> int:
-        try:
-            return self.ground_operator_index[op]
-        except KeyError:
-            raise KeyError(f"{op} is not a ground operator of {type(self).__name__}") from None
-
-    def effects_hold(
-        self,
-        op: GroundOperator | Sequence[GroundOperator] | torch.Tensor,
-        atoms: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        """bool [N]: EFF+ atoms hold and EFF- atoms (not re-added) do not, per env."""
-        ids = self.ground_operator_ids(op)
-        atoms = self.current_atoms() if atoms is None else atoms
-        return self._effects_hold_ids(ids, atoms)
-
-    def _effects_hold_ids(self, ids: torch.Tensor, atoms: torch.Tensor) -> torch.Tensor:
-        add, dele = self._op_add[ids], self._op_del[ids]
-        return (atoms | ~add).all(-1) & ~(atoms & dele).any(-1)
-
-    def operator_reward(
-        self,
-        op: GroundOperator | Sequence[GroundOperator] | torch.Tensor,
-        action: torch.Tensor | None = None,
-        atoms: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        """R_psi(x, a, op) in [0, 1] per env: 1 exactly where op's effects hold, else shaped.
-
-        `op` is one GroundOperator (all envs), one per env, or a [N] tensor of ground-operator ids,
-        so envs running different ground operators (even of different lifted operators) share one
-        call. `action` is accepted for the paper's signature; the shaping terms are state-based.
-        """
-        ids = self.ground_operator_ids(op)
-        atoms = self.current_atoms() if atoms is None else atoms
-        return self._operator_reward_ids(ids, atoms)
-
-    def _operator_reward_ids(self, ids: torch.Tensor, atoms: torch.Tensor) -> torch.Tensor:
-        s = self.step_state()
-        lifted = self._op_lifted[ids]
-        args = self._op_args[ids]
-        shaped = torch.zeros(self.num_envs, device=self.device)
-        for li, lop in enumerate(self.operators):
-            r = getattr(self, self._reward_methods[lop.name])(
-                s, *[args[:, i : i + 1] for i in range(len(lop.parameters))]
-            )
-            shaped = torch.where(lifted == li, r.reshape(-1), shaped)
-        shaped = shaped.clamp(0.0, SHAPED_REWARD_CAP)
-        return torch.where(self._effects_hold_ids(ids, atoms), 1.0, shaped)
-
-    # ----------------------------------------------------------------------------------------
-    # Oracle plan and task progress
-
-    def oracle_plan(self, env_idx: int = 0) -> list[GroundOperator]:
-        """The plan behind task_progress for one env (planned at its last reset)."""
-        n = int(self.plan_len[env_idx])
-        return [self.ground_operators[i] for i in self.plan_ops[env_idx, :n].tolist()]
-
-    def _plan_pending_envs(self, atoms: torch.Tensor) -> None:
-        from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
-
-        idx = self._plan_pending
-        self._plan_pending = None
-        rows = atoms[idx].cpu()
-        goal = self.goal
-        plans: dict[bytes, list[int]] = {}
-        ops, lens = [], []
-        for row in rows:
-            key = row.numpy().tobytes()
-            if key not in plans:
-                cached = self._plan_cache.get((key, self.goal_name))
-                if cached is None:
-                    init = self.atom_index.row_to_atoms(row)
-                    try:
-                        result = plan_task(
-                            Task(frozenset(self.objects), init, goal),
-                            self.operators,
-                            search=self.config.plan_search,
-                            heuristic=self.config.plan_heuristic,
-                        )
-                    except (PlanningFailure, PlanningTimeout) as e:
-                        raise TaskPlanError(
-                            f"{type(self).__name__}: no oracle plan for goal {self.goal_name!r} "
-                            f"from {sorted(map(str, init))}: {e}"
-                        ) from e
-                    cached = result.plan
-                    self._plan_cache[(key, self.goal_name)] = cached
-                if len(cached) > self.config.max_plan_len:
-                    raise TaskPlanError(
-                        f"oracle plan of {len(cached)} steps exceeds max_plan_len="
-                        f"{self.config.max_plan_len}"
-                    )
-                plans[key] = [self.ground_operator_index[o] for o in cached]
-            p = plans[key]
-            ops.append(p + [0] * (self.config.max_plan_len - len(p)))
-            lens.append(len(p))
-        self.plan_ops[idx] = torch.tensor(ops, device=self.device)
-        self.plan_len[idx] = torch.tensor(lens, device=self.device)
-
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        """Atoms once per step, goal success, oracle-plan stage advance and task progress.
-
-        info["task_progress"] is `task_progress(stage, R_psi(x, plan[stage]), len(plan))`; the
-        stage advances when the current plan operator's effects hold and never goes back.
-        """
-        atoms = self.current_atoms()
-        if self._plan_pending is not None:
-            self._plan_pending_envs(atoms)
-        success = self.goal_holds(atoms)
-        length = self.plan_len
-        done = self.plan_stage >= length
-        cur = self.plan_ops.gather(
-            1, self.plan_stage.clamp(max=self.config.max_plan_len - 1)[:, None]
-        )[:, 0]
-        advance = ~done & self._effects_hold_ids(cur, atoms)
-        self.plan_stage += advance.long()
-        done = self.plan_stage >= length
-        cur = self.plan_ops.gather(
-            1, self.plan_stage.clamp(max=self.config.max_plan_len - 1)[:, None]
-        )[:, 0]
-        r_cur = self._operator_reward_ids(cur, atoms)
-        progress = task_progress(self.plan_stage, r_cur, length)
-        return {
-            "success": success,
-            "atoms": atoms,
-            "plan_stage": self.plan_stage.clone(),
-            "task_progress": progress,
-            "stage_reward": torch.where(done, 1.0, r_cur),
-        }
-
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
         """Staged oracle-plan reward for plan-free baselines: stages achieved + current R_psi."""
         return info["task_progress"] * self.plan_len.float()
@@ -816,6 +248,62 @@ class LeagueTaskEnv(BaseEnv):
 
     # ----------------------------------------------------------------------------------------
     # Save / restore
+
+    # ----------------------------------------------------------------------------------------
+    # Scene hooks of task subclasses (their symbolic hooks: SymbolicTaskMixin)
+
+    def _load_task_scene(self, options: dict) -> None:
+        raise NotImplementedError
+
+    def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------------------------------
+    # Controller state the skills and primitives read (league_ms.envs.control)
+
+    def arm_target(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The 5-DoF controller's target TCP pose, robot base frame: ([N, 3], [N, 4] wxyz), or
+        None where the arm tracks no pose target (joint-space modes)."""
+        target = control.arm_target_pose(self.agent)
+        return None if target is None else (target.p, target.q)
+
+    def gripper_hold_action(self) -> torch.Tensor:
+        """[N] normalised gripper action that keeps each env's current finger target."""
+        return control.gripper_hold_action(self.agent)
+
+    def drive_arm_joints(self, env_mask: torch.Tensor, qpos: torch.Tensor) -> None:
+        """For the next control step only: drive the arm joints of the envs in `env_mask` to
+        `qpos` [N, 7] instead of where the 5-DoF controller would send them (a motion primitive
+        executing a joint path in some envs while policies act in the others)."""
+        self._arm_drive = (env_mask.to(self.device).clone(), qpos.to(self.device).clone())
+
+    def resync_arm_target(self, env_mask: torch.Tensor) -> None:
+        """Set the 5-DoF controller's target to the measured TCP pose in the envs of `env_mask`
+        (after `drive_arm_joints` moved them), the other envs' targets untouched."""
+        control.resync_controller_targets(self.agent.controller, env_mask.to(self.device))
+
+    def _before_control_step(self) -> None:
+        super()._before_control_step()
+        if self._arm_drive is None:
+            return
+        mask, qpos = self._arm_drive
+        self._arm_drive = None
+        robot = self.agent.robot
+        if not hasattr(self, "_arm_joints"):
+            from league_ms.motion.robot_model import ARM_JOINTS
+
+            self._arm_joints = [robot.joints_map[name] for name in ARM_JOINTS]
+        if self.gpu_sim_enabled:
+            saved = self.scene._reset_mask.clone()
+            self.scene._reset_mask[:] = False
+            self.scene._reset_mask[mask] = True
+            try:
+                robot.set_joint_drive_targets(qpos[mask], joints=self._arm_joints)
+            finally:
+                self.scene._reset_mask = saved
+            self.scene.px.gpu_apply_articulation_target_position()
+        elif bool(mask[0]):
+            robot.set_joint_drive_targets(qpos[:1], joints=self._arm_joints)
 
     def get_state_dict(self, env_idx: torch.Tensor | None = None) -> dict:
         """Simulator + controller + task state (oracle plan, stage, task extras), [N, ...] each.
@@ -876,19 +364,3 @@ class LeagueTaskEnv(BaseEnv):
         if grip is not None:
             control.restore_gripper_target(self.agent, grip, idx)
         self._invalidate()
-
-
-def _classify_one(predicate: str, env: LeagueTaskEnv, objects: Sequence[Object]) -> torch.Tensor:
-    """Predicate.classifier for symbolic `parse()`: one ground atom, all envs -> bool [N]."""
-    s = env.step_state()
-    args = [torch.tensor([[env.object_index[o.name]]], device=env.device) for o in objects]
-    out = getattr(env, env._classifier_methods[predicate])(s, *args)
-    return out.reshape(env.num_envs, -1)[:, 0]
-
-
-def _select_rows(tree: Any, idx: torch.Tensor) -> Any:
-    if isinstance(tree, dict):
-        return {k: _select_rows(v, idx) for k, v in tree.items()}
-    if isinstance(tree, torch.Tensor):
-        return tree[idx.to(tree.device)].clone()
-    return tree

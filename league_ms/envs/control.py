@@ -157,17 +157,31 @@ def gripper_hold_action(agent: Any) -> torch.Tensor:
     return (2.0 * (q - low) / (high - low) - 1.0).clamp(-1.0, 1.0)
 
 
-def resync_controller_targets(controller: Any) -> None:
-    """Make target-tracking controllers start from the configuration the sim is now in.
+def resync_controller_targets(controller: Any, env_mask: torch.Tensor | None = None) -> None:
+    """Make target-tracking controllers start from the configuration the sim is now in, in the
+    envs of `env_mask` (default: all); the other envs keep their targets.
 
     `pd_ee_target_delta_pose` integrates actions onto its previous *target*; after a state is
     written or a joint-space motion ran, that target still describes the old arm pose and the
     first action would pull the arm back there, so it is overwritten with the measured pose.
     """
+    from mani_skill.utils.structs import Pose
+
     for ctrl in sub_controllers(controller).values():
         if not getattr(ctrl.config, "use_target", False):
             continue
         if hasattr(ctrl, "ee_pose_at_base"):
-            ctrl._target_pose = ctrl.ee_pose_at_base
+            measured = ctrl.ee_pose_at_base
+            if env_mask is None or getattr(ctrl, "_target_pose", None) is None:
+                ctrl._target_pose = measured
+            else:
+                raw = ctrl._target_pose.raw_pose.clone()
+                raw[env_mask] = measured.raw_pose[env_mask]
+                ctrl._target_pose = Pose.create(raw)
         elif getattr(ctrl, "_target_qpos", None) is not None:
-            ctrl._target_qpos = ctrl.qpos.clone()
+            if env_mask is None:
+                ctrl._target_qpos = ctrl.qpos.clone()
+            else:
+                q = ctrl._target_qpos.clone()
+                q[env_mask] = ctrl.qpos[env_mask]
+                ctrl._target_qpos = q

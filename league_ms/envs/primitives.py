@@ -2,24 +2,30 @@
 
 The task says where each operator's primitive ends (`@transition`, league_ms.envs.transitions):
 the TCP 0.04 m from the object of interest (approach), or the held object 0.04 m from its
-placement position (carry). This module moves the robot there, in the envs of a mask, and
-reports which envs arrived:
+placement position (carry). This module moves the robot there and reports which envs arrived.
 
-- `MotionPrimitive` plans with OMPL (league_ms.motion: IK, collision-free joint path with the
-  held object in the collision model, time parameterisation) and executes the path through
-  joint-position targets. Envs whose plan fails, or whose executed path ends off the goal, fall
-  back to the scripted primitive; `stats` counts both.
-- `ScriptedPrimitive` drives the 5-DoF controller through waypoints: rise to the transit height,
-  over the goal, down to it. The goal is re-read every step, so grasp offsets and moving parts
-  are followed; nothing is collision-checked.
+A primitive is a *per-env phase*: `begin(env, op_ids, mask)` starts it in the envs of a mask,
+then every step `act(env)` gives the 5-DoF actions of the envs still in it (the caller steps
+all envs at once, policies acting in the others) and `after_step(env)` ends it where it is
+done. `active` and `reached` are per-env masks. `primitive(env, op_ids, mask)` runs it to the
+end in those envs, the others holding still (what an env with one row, or a reset, wants).
+
+- `ScriptedPrimitive`: 5-DoF waypoints: rise to the transit height, over the goal, down to it.
+  The goal is re-read every step (grasp offsets, moving parts); nothing is collision-checked.
+- `MotionPrimitive`: OMPL (league_ms.motion: IK, a collision-free joint path with the held
+  object in the collision model, time parameterisation). The path is executed by driving the
+  arm's joint targets of its envs alone, step by step, while every env stays in the 5-DoF
+  control mode (so no control-mode switch touches the other envs). Before planning, an approach
+  opens the gripper (a Pull ends with the fingers round the handle) and a carry lifts the object
+  5 cm (a Pick ends with it barely off its support). Envs whose plan fails or ends off the goal
+  continue with the scripted primitive; `stats` counts both.
 - `make_primitive(env, operator, mode)` builds the one the task declares (None where it declares
-  none); `Primitives` keeps one per lifted operator for plan execution (Alg. 2).
-
-Envs outside the mask hold still (arm target and gripper) while the others move.
+  none); `Primitives` keeps one per lifted operator and runs them as phases for a plan runner.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 from collections import Counter
 from collections.abc import Collection
@@ -30,7 +36,6 @@ import numpy as np
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.base import LeagueTaskEnv, StepState
 from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
 from league_ms.envs.transitions import APPROACH_HEIGHT, TransitionGoal
 
@@ -38,11 +43,17 @@ PrimitiveMode = Literal["none", "scripted", "motion"]
 PRIMITIVE_MODES: tuple[str, ...] = ("none", "scripted", "motion")
 
 _ANY_YAW = 2 * math.pi
+LIFT = 0.05
+"""A carry first lifts the held object this far straight up (m)."""
+LIFT_STEPS = 12
+"""...within at most this many control steps."""
+OPEN_STEPS = 8
+"""An approach first opens the gripper for this many steps where it holds it more closed."""
 
 
 @dataclass
 class PrimitiveStats:
-    """What one primitive did, summed over its calls (envs, not calls)."""
+    """What one primitive did, summed over its runs (envs, not calls)."""
 
     runs: int = 0
     """Envs the primitive ran in."""
@@ -53,7 +64,9 @@ class PrimitiveStats:
     fallbacks: int = 0
     """Envs handed to the scripted fallback (OMPL only)."""
     fallback_reasons: Counter = field(default_factory=Counter)
-    """Why: the motion status (ik_failed, no_path, ...) or "not_reached"."""
+    """Why: the motion status (ik_failed, no_path, ...), "not_reached" or "dropped"."""
+    steps: int = 0
+    """Control steps spent in the primitive, summed over envs."""
 
     def record(self) -> dict[str, Any]:
         return {
@@ -62,7 +75,24 @@ class PrimitiveStats:
             "planned": self.planned,
             "fallbacks": self.fallbacks,
             "fallback_reasons": dict(self.fallback_reasons),
+            "steps": self.steps,
         }
+
+
+def _args(env: Any, op_ids: torch.Tensor) -> torch.Tensor:
+    return env.operator_args(env.ground_operator_ids(op_ids))
+
+
+def run_to_end(primitive: Any, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Run `primitive` in envs `mask` until it ends there, the other envs holding still."""
+    primitive.begin(env, op_ids, mask)
+    while bool(primitive.active_in(env).any()):
+        hold = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
+        hold[:, 4] = env.gripper_hold_action()
+        act = primitive.act(env)
+        env.step(torch.where(primitive.active_in(env)[:, None], act, hold))
+        primitive.after_step(env)
+    return primitive.reached_in(env) & mask
 
 
 # ------------------------------------------------------------------------------------------
@@ -73,21 +103,17 @@ class _GoalWaypoints(WaypointSkill):
     """Rise to the transit height, move over the goal, descend onto it, hold (phase 3)."""
 
     def __init__(
-        self,
-        env: LeagueTaskEnv,
-        operator: str,
-        height: float,
-        config: ScriptedSkillConfig | None = None,
+        self, env: Any, operator: str, height: float, config: ScriptedSkillConfig | None = None
     ) -> None:
         super().__init__(env, config)
         self.operator, self.height = operator, height
 
-    def phases(self, s: StepState, args: torch.Tensor) -> list[Phase]:
+    def phases(self, s: Any, args: torch.Tensor) -> list[Phase]:
         c = self.cfg
         g = self.env.transition_goal(self.operator, args, self.height, s)
-        transit = (
-            g.transit_z if g.transit_z is not None else torch.full_like(g.tcp_yaw, c.safe_height)
-        )
+        transit = g.transit_z
+        if transit is None:
+            transit = torch.full_like(g.tcp_yaw, c.safe_height)
         rise = self._hold(s).clone()
         rise[:, 2] = torch.maximum(rise[:, 2], transit)
         high = g.tcp_pos.clone()
@@ -101,12 +127,24 @@ class _GoalWaypoints(WaypointSkill):
         ]
 
 
+@dataclass
+class _ScriptedRun:
+    """Per-env phase state of a scripted primitive in one env batch."""
+
+    skill: _GoalWaypoints
+    args: torch.Tensor
+    active: torch.Tensor
+    reached: torch.Tensor
+    steps: torch.Tensor
+
+
 class ScriptedPrimitive:
     """The task's transition primitive for `operator`, driven through 5-DoF waypoints.
 
-    Gives up after `max_steps` control steps (the env stays where it got to and counts as not
-    reached).
+    An env gives up after `max_steps` control steps (it stays where it got to, not reached).
     """
+
+    LAST_PHASE = 3
 
     def __init__(
         self,
@@ -115,57 +153,74 @@ class ScriptedPrimitive:
         max_steps: int = 80,
         config: ScriptedSkillConfig | None = None,
     ) -> None:
-        self.operator, self.height, self.max_steps, self.config = (
-            operator,
-            height,
-            max_steps,
-            config,
-        )
+        self.operator, self.height, self.max_steps = operator, height, max_steps
+        self.config = config
         self.stats = PrimitiveStats()
-        self._skills: dict[int, _GoalWaypoints] = {}
+        self._runs: dict[int, _ScriptedRun] = {}
 
-    def _skill(self, env: LeagueTaskEnv) -> _GoalWaypoints:
+    def _run(self, env: Any) -> _ScriptedRun:
         key = id(env)
-        if key not in self._skills:
-            self._skills[key] = _GoalWaypoints(env, self.operator, self.height, self.config)
-        return self._skills[key]
+        if key not in self._runs:
+            n, dev = env.num_envs, env.device
+            arity = env.op_tables.args.shape[1]
+            self._runs[key] = _ScriptedRun(
+                _GoalWaypoints(env, self.operator, self.height, self.config),
+                torch.zeros((n, arity), dtype=torch.long, device=dev),
+                torch.zeros(n, dtype=torch.bool, device=dev),
+                torch.zeros(n, dtype=torch.bool, device=dev),
+                torch.zeros(n, dtype=torch.long, device=dev),
+            )
+        return self._runs[key]
 
-    def goal(self, env: LeagueTaskEnv, op_ids: torch.Tensor) -> TransitionGoal:
+    def active_in(self, env: Any) -> torch.Tensor:
+        return self._run(env).active
+
+    def reached_in(self, env: Any) -> torch.Tensor:
+        return self._run(env).reached
+
+    def goal(self, env: Any, op_ids: torch.Tensor) -> TransitionGoal:
         """The goal of every env for ground operators `op_ids` [N], as of now."""
         return env.transition_goal(self.operator, _args(env, op_ids), self.height)
 
-    def __call__(
-        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
-        """Run in envs `mask` ([N] bool) for ground operators `op_ids` [N]; bool [N] reached."""
-        skill = self._skill(env)
-        skill.reset(mask)
-        args = _args(env, op_ids)
-        last = 3
-        hold = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
-        hold[:, 4] = control.gripper_hold_action(env.agent)
-        for _ in range(self.max_steps):
-            if bool(((skill.phase >= last) | ~mask).all()):
-                break
-            env.step(torch.where(mask[:, None], skill.act(args), hold))
-        reached = mask & (skill.phase >= last)
+    def begin(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> None:
+        r = self._run(env)
+        r.skill.reset(mask)
+        r.args = torch.where(mask[:, None], _args(env, op_ids), r.args)
+        r.active |= mask
+        r.reached &= ~mask
+        r.steps[mask] = 0
         self.stats.runs += int(mask.sum())
-        self.stats.reached += int(reached.sum())
-        return reached
+
+    def act(self, env: Any) -> torch.Tensor:
+        """[N, 5] actions (meaningful in the active envs)."""
+        r = self._run(env)
+        return r.skill.act(r.args)
+
+    def after_step(self, env: Any) -> torch.Tensor:
+        """Count the step; end the phase where the goal is held or time ran out. bool [N] ended."""
+        r = self._run(env)
+        r.steps += r.active.long()
+        self.stats.steps += int(r.active.sum())
+        arrived = r.skill.phase >= self.LAST_PHASE
+        ended = r.active & (arrived | (r.steps >= self.max_steps))
+        r.reached |= ended & arrived
+        r.active &= ~ended
+        self.stats.reached += int((ended & arrived).sum())
+        return ended
+
+    def __call__(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Run to the end in envs `mask` ([N] bool); bool [N] reached."""
+        return run_to_end(self, env, op_ids, mask)
 
     def close(self) -> None:
         pass
-
-
-def _args(env: LeagueTaskEnv, op_ids: torch.Tensor) -> torch.Tensor:
-    return env.operator_args(env.ground_operator_ids(op_ids))
 
 
 # ------------------------------------------------------------------------------------------
 # OMPL: collision-free joint paths, scripted fallback
 
 
-def goal_matrices(env: LeagueTaskEnv, goal: TransitionGoal) -> np.ndarray:
+def goal_matrices(env: Any, goal: TransitionGoal) -> np.ndarray:
     """[N, 4, 4] env-frame TCP poses of a goal (gripper down, yawed), for the motion planner."""
     from league_ms.motion.ik import _GRIPPER_DOWN
     from league_ms.motion.scene_model import pose_to_matrix
@@ -183,12 +238,36 @@ def goal_matrices(env: LeagueTaskEnv, goal: TransitionGoal) -> np.ndarray:
     return out
 
 
-class MotionPrimitive:
-    """The task's transition primitive for `operator`, planned with OMPL and executed as a
-    joint path; envs the planner cannot serve run `fallback` (the scripted primitive) instead.
+# the stages of an env inside a MotionPrimitive
+_IDLE, _PREP, _WAIT, _MOVE, _FALLBACK = range(5)
 
-    `workers` > 0 plans in that many processes (league_ms.motion.PlanningPool); each env starts
-    moving as soon as its own plan is ready.
+
+@dataclass
+class _MotionRun:
+    """Per-env phase state of a motion primitive in one env batch."""
+
+    stage: np.ndarray
+    op_ids: torch.Tensor
+    prep_steps: np.ndarray
+    z0: np.ndarray
+    opening: np.ndarray
+    """The approach opens the gripper first (it holds it more closed than the goal's)."""
+    grip: np.ndarray
+    futures: dict[int, cf.Future]
+    samples: dict[int, np.ndarray]
+    target: dict[int, np.ndarray]
+    cursor: np.ndarray
+    settle: np.ndarray
+    reached: torch.Tensor
+    active: torch.Tensor
+
+
+class MotionPrimitive:
+    """The task's transition primitive for `operator`, planned with OMPL and executed as a joint
+    path; envs the planner cannot serve run `fallback` (the scripted primitive) instead.
+
+    `workers` > 0 plans in that many processes (league_ms.motion.PlanningPool); an env starts
+    moving as soon as its own plan is ready and holds still until then.
     """
 
     def __init__(
@@ -208,128 +287,228 @@ class MotionPrimitive:
         self.fallback = fallback
         self.ignore = tuple(ignore)
         self.stats = PrimitiveStats()
+        self._runs: dict[int, _MotionRun] = {}
 
-    def _held_actor(self, env: LeagueTaskEnv, args: torch.Tensor, i: int) -> str | None:
+    # -------------------------------------------------------------------------- state
+    def _run(self, env: Any) -> _MotionRun:
+        key = id(env)
+        if key not in self._runs:
+            n, dev = env.num_envs, env.device
+            self._runs[key] = _MotionRun(
+                np.zeros(n, dtype=np.int64),
+                torch.zeros(n, dtype=torch.long, device=dev),
+                np.zeros(n, dtype=np.int64),
+                np.zeros(n),
+                np.zeros(n, dtype=bool),
+                np.zeros(n),
+                {},
+                {},
+                {},
+                np.zeros(n, dtype=np.int64),
+                np.zeros(n, dtype=np.int64),
+                torch.zeros(n, dtype=torch.bool, device=dev),
+                torch.zeros(n, dtype=torch.bool, device=dev),
+            )
+        return self._runs[key]
+
+    def active_in(self, env: Any) -> torch.Tensor:
+        return self._run(env).active
+
+    def reached_in(self, env: Any) -> torch.Tensor:
+        return self._run(env).reached
+
+    def _carry(self, env: Any) -> bool:
+        return env.transitions[self.operator].held is not None
+
+    def _held_actor(self, env: Any, args: torch.Tensor, i: int) -> str | None:
         spec = env.transitions[self.operator]
         if spec.held is None:
             return None
         name = env.objects[int(args[i, spec.held])].name
         return name if name in env.scene.actors else None
 
-    def __call__(
-        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
-        from league_ms.motion import ApproachRequest, execute_approaches
-        from league_ms.motion.scene_model import snapshot_scene
+    # -------------------------------------------------------------------------- phase API
+    def begin(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> None:
+        r = self._run(env)
+        idx = mask.nonzero()[:, 0].cpu().numpy()
+        r.op_ids = torch.where(mask, op_ids, r.op_ids)
+        r.active |= mask
+        r.reached &= ~mask
+        r.stage[idx] = _PREP
+        r.prep_steps[idx] = 0
+        s = env.step_state()
+        r.z0[idx] = s.tcp[:, 2].cpu().numpy()[idx]
+        if not self._carry(env):
+            grip = env.transition_goal(self.operator, _args(env, op_ids), self.height).grip
+            hold = env.gripper_hold_action().cpu().numpy()
+            r.grip[idx] = grip
+            r.opening[idx] = hold[idx] < grip - 0.1
+        self.stats.runs += len(idx)
+        self._advance(env)
 
-        args = _args(env, op_ids)
-        spec = env.transitions[self.operator]
-        if spec.held is None:
-            grip = env.transition_goal(self.operator, args, self.height).grip
-            _open_gripper_first(env, mask, grip)
-        else:
-            _lift_first(env, mask)
-        goal = env.transition_goal(self.operator, args, self.height)
-        targets = goal_matrices(env, goal)
-        which = mask.nonzero()[:, 0].tolist()
-        requests = [
-            ApproachRequest(
-                snapshot_scene(env, i, held=self._held_actor(env, args, i), ignore=self.ignore),
-                targets[i],
-            )
-            for i in which
-        ]
-        plans: list[Any] = [None] * env.num_envs
-        for i, fut in zip(which, self.pool.submit(requests), strict=True):
-            plans[i] = fut
-        with _joint_actions(env):
-            reports = execute_approaches(env, plans, self.config)
-        env._invalidate()
-        reached = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-        retry = torch.zeros_like(reached)
-        for r in reports:
-            if r.env_idx not in which:
-                continue
-            if r.reached:
-                reached[r.env_idx] = True
-                self.stats.planned += 1
+    def act(self, env: Any) -> torch.Tensor:
+        """[N, 5] actions (meaningful in the active envs); the joint targets of moving envs are
+        handed to the env for its next step."""
+        r = self._run(env)
+        self._advance(env)
+        n, dev = env.num_envs, env.device
+        action = torch.zeros((n, control.ACTION_DIM), device=dev)
+        action[:, 4] = env.gripper_hold_action()
+        prep = r.stage == _PREP
+        if prep.any():
+            rows = torch.as_tensor(prep, device=dev)
+            if self._carry(env):
+                action[:, 2] = torch.where(rows, 0.25, 0.0)  # 2.5 cm per step at most
             else:
-                retry[r.env_idx] = True
-                self.stats.fallback_reasons[
-                    r.status.value if not r.status.ok else "not_reached"
-                ] += 1
-        if spec.held is not None:  # a carry that lost its object has not arrived
-            held = env.step_state().grasped[torch.arange(env.num_envs), args[:, spec.held]]
-            lost = reached & ~held
-            reached &= held
-            if bool(lost.any()):
-                self.stats.planned -= int(lost.sum())
-                self.stats.fallback_reasons["dropped"] += int(lost.sum())
-                retry |= lost
-        self.stats.runs += len(which)
-        if bool(retry.any()) and self.fallback is not None:
-            self.stats.fallbacks += int(retry.sum())
-            reached |= self.fallback(env, op_ids, retry)
-        self.stats.reached += int(reached.sum())
-        return reached
+                grip = torch.as_tensor(r.grip, dtype=torch.float32, device=dev)
+                action[:, 4] = torch.where(rows, grip, action[:, 4])
+        moving = np.flatnonzero(r.stage == _MOVE)
+        if len(moving):
+            q = np.zeros((n, 7), dtype=np.float32)
+            for i in moving:
+                samples = r.samples[i]
+                q[i] = samples[min(r.cursor[i], len(samples) - 1)]
+            mask = torch.zeros(n, dtype=torch.bool, device=dev)
+            mask[torch.as_tensor(moving, device=dev)] = True
+            env.drive_arm_joints(mask, torch.as_tensor(q, device=dev))
+        if self.fallback is not None and (r.stage == _FALLBACK).any():
+            fb = torch.as_tensor(r.stage == _FALLBACK, device=dev)
+            action = torch.where(fb[:, None], self.fallback.act(env), action)
+        return action
+
+    def after_step(self, env: Any) -> torch.Tensor:
+        """Count the step and end the phase where it is done; bool [N] ended this step."""
+        r = self._run(env)
+        dev = env.device
+        self.stats.steps += int(r.active.sum())
+        ended = torch.zeros_like(r.active)
+        r.prep_steps[r.stage == _PREP] += 1
+        moving = np.flatnonzero(r.stage == _MOVE)
+        if len(moving):
+            self._check_moves(env, moving, ended)
+        if self.fallback is not None and (r.stage == _FALLBACK).any():
+            done = self.fallback.after_step(env) & torch.as_tensor(r.stage == _FALLBACK, device=dev)
+            if bool(done.any()):
+                r.reached |= done & self.fallback.reached_in(env)
+                ended |= done
+                r.stage[done.cpu().numpy()] = _IDLE
+        r.active &= ~ended
+        self.stats.reached += int((ended & r.reached).sum())
+        return ended
+
+    def __call__(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Run to the end in envs `mask` ([N] bool); bool [N] reached."""
+        return run_to_end(self, env, op_ids, mask)
 
     def close(self) -> None:
         self.pool.close()
 
+    # -------------------------------------------------------------------------- internals
+    def _advance(self, env: Any) -> None:
+        """Move envs on: prepared ones plan, planned ones move or fall back."""
+        r = self._run(env)
+        prep = np.flatnonzero(r.stage == _PREP)
+        if len(prep):
+            if self._carry(env):
+                z = env.step_state().tcp[:, 2].cpu().numpy()
+                ready = prep[(z[prep] >= r.z0[prep] + LIFT) | (r.prep_steps[prep] >= LIFT_STEPS)]
+            else:
+                ready = prep[~r.opening[prep] | (r.prep_steps[prep] >= OPEN_STEPS)]
+            if len(ready):
+                self._submit(env, ready)
+        waiting = np.flatnonzero(r.stage == _WAIT)
+        for i in waiting:
+            fut = r.futures[i]
+            if not fut.done():
+                continue
+            del r.futures[i]
+            result = fut.result()
+            if result.ok and result.trajectory is not None:
+                r.samples[i] = result.trajectory.samples
+                r.target[i] = result.target_pose
+                r.cursor[i] = 0
+                r.settle[i] = 0
+                r.stage[i] = _MOVE
+            else:
+                self._fall_back(env, [i], result.status.value)
 
-def _open_gripper_first(
-    env: LeagueTaskEnv, mask: torch.Tensor, grip: float, steps: int = 8
-) -> None:
-    """Open the gripper to `grip`, arm held, in the envs of `mask` that hold it more closed.
+    def _submit(self, env: Any, rows: np.ndarray) -> None:
+        from league_ms.motion import ApproachRequest
+        from league_ms.motion.scene_model import snapshot_scene
 
-    A skill ends as soon as its effects hold: a Pull ends with the fingers still around the
-    handle bar, and the planner (which keeps the fingers as they are) finds no way out of it.
-    """
-    hold = control.gripper_hold_action(env.agent)
-    opening = mask & (hold < grip - 0.1)
-    if not bool(opening.any()):
-        return
-    action = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
-    action[:, 4] = torch.where(opening, torch.full_like(hold, grip), hold)
-    for _ in range(steps):
-        env.step(action)
+        r = self._run(env)
+        args = _args(env, r.op_ids)
+        targets = goal_matrices(env, env.transition_goal(self.operator, args, self.height))
+        requests = [
+            ApproachRequest(
+                snapshot_scene(
+                    env, int(i), held=self._held_actor(env, args, int(i)), ignore=self.ignore
+                ),
+                targets[i],
+            )
+            for i in rows
+        ]
+        for i, fut in zip(rows, self.pool.submit(requests), strict=True):
+            r.futures[int(i)] = fut
+            r.stage[i] = _WAIT
 
+    def _check_moves(self, env: Any, moving: np.ndarray, ended: torch.Tensor) -> None:
+        """After a step: cursors on; moves past their last sample settle, then end or fall back."""
+        from league_ms.motion.ik import pose_error
+        from league_ms.motion.scene_model import pose_to_matrix
 
-def _lift_first(env: LeagueTaskEnv, mask: torch.Tensor, dz: float = 0.05, steps: int = 12) -> None:
-    """Lift the held object `dz` straight up, gripper kept, in the envs of `mask`.
+        r = self._run(env)
+        cfg = self.config
+        tcp = env.agent.tcp.pose.raw_pose.detach().cpu().numpy()
+        finished: list[int] = []
+        for i in moving:
+            if r.cursor[i] < len(r.samples[i]):
+                r.cursor[i] += 1
+                if r.cursor[i] < len(r.samples[i]):
+                    continue
+            else:
+                r.settle[i] += 1
+            dp, da = pose_error(pose_to_matrix(tcp[i]), r.target[i])
+            close = dp < 0.2 * cfg.position_tolerance and da < 0.2 * cfg.angle_tolerance
+            if close or r.settle[i] >= cfg.settle_steps:
+                finished.append(int(i))
+        if not finished:
+            return
+        done = torch.zeros_like(r.active)
+        done[torch.as_tensor(finished, device=env.device)] = True
+        env.resync_arm_target(done)
+        spec = env.transitions[self.operator]
+        held = None
+        if spec.held is not None:
+            args = _args(env, r.op_ids)
+            held = env.step_state().grasped[torch.arange(env.num_envs), args[:, spec.held]]
+        for i in finished:
+            dp, da = pose_error(pose_to_matrix(tcp[i]), r.target[i])
+            ok = dp <= cfg.position_tolerance and da <= cfg.angle_tolerance
+            if held is not None and ok and not bool(held[i]):
+                self._fall_back(env, [i], "dropped")  # a carry that lost its object
+            elif ok:
+                r.stage[i] = _IDLE
+                r.reached[i] = True
+                ended[i] = True
+                self.stats.planned += 1
+            else:
+                self._fall_back(env, [i], "not_reached")
 
-    A Pick ends as soon as the object is off its support, so a carry starts with the object
-    still inside a tray or touching the table; a planned path from there may drag it through
-    a wall and knock it out of the hand. The scripted primitive rises first for the same reason.
-    """
-    z0 = env.step_state().tcp[:, 2].clone()
-    action = torch.zeros((env.num_envs, control.ACTION_DIM), device=env.device)
-    action[:, 4] = control.gripper_hold_action(env.agent)
-    for _ in range(steps):
-        rising = mask & (env.step_state().tcp[:, 2] < z0 + dz)
-        if not bool(rising.any()):
-            break
-        action[:, 2] = torch.where(rising, 0.25, 0.0)  # 2.5 cm per step at most
-        env.step(action)
-
-
-class _joint_actions:
-    """Let joint-position actions through LeagueTaskEnv's 5-DoF action mapping meanwhile.
-
-    LeagueTaskEnv maps every tensor action as a 5-DoF action while it is in 5-DoF mode; the
-    motion primitive switches the agent to pd_joint_pos and steps joint targets, so the mapping
-    is suspended for as long as it runs.
-    """
-
-    def __init__(self, env: LeagueTaskEnv) -> None:
-        self.env = env
-
-    def __enter__(self) -> None:
-        self.saved = self.env._five_dof
-        self.env._five_dof = False
-
-    def __exit__(self, *exc: object) -> None:
-        self.env._five_dof = self.saved
+    def _fall_back(self, env: Any, rows: list[int], why: str) -> None:
+        r = self._run(env)
+        self.stats.fallback_reasons[why] += len(rows)
+        self.stats.fallbacks += len(rows)
+        if self.fallback is None:
+            for i in rows:
+                r.stage[i] = _IDLE
+                r.active[i] = False
+            return
+        mask = torch.zeros_like(r.active)
+        mask[torch.as_tensor(rows, device=env.device)] = True
+        for i in rows:
+            r.stage[i] = _FALLBACK
+        self.fallback.begin(env, r.op_ids, mask)
 
 
 # ------------------------------------------------------------------------------------------
@@ -337,7 +516,7 @@ class _joint_actions:
 
 
 def make_primitive(
-    env: LeagueTaskEnv,
+    env: Any,
     operator: str,
     mode: str,
     height: float = APPROACH_HEIGHT,
@@ -358,10 +537,8 @@ def make_primitive(
 
 
 class Primitives:
-    """The transition primitive of every lifted operator, built on first use (Alg. 2).
-
-    Operators in `skip` run without one (an ablation).
-    """
+    """The transition primitive of every lifted operator, built on first use, run as per-env
+    phases (Alg. 2). Operators in `skip` run without one (an ablation)."""
 
     def __init__(
         self,
@@ -377,7 +554,7 @@ class Primitives:
         self.seed, self.max_steps = seed, max_steps
         self._by_operator: dict[str, ScriptedPrimitive | MotionPrimitive | None] = {}
 
-    def get(self, env: LeagueTaskEnv, operator: str) -> ScriptedPrimitive | MotionPrimitive | None:
+    def get(self, env: Any, operator: str) -> ScriptedPrimitive | MotionPrimitive | None:
         if operator not in self._by_operator:
             mode = "none" if operator in self.skip else self.mode
             self._by_operator[operator] = make_primitive(
@@ -385,17 +562,52 @@ class Primitives:
             )
         return self._by_operator[operator]
 
-    def __call__(
-        self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor
-    ) -> torch.Tensor:
-        """Run each env's primitive in envs `mask`; bool [N] reached (True: no primitive)."""
+    def _running(self) -> list[ScriptedPrimitive | MotionPrimitive]:
+        return [p for p in self._by_operator.values() if p is not None]
+
+    def begin(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Start each env's primitive in envs `mask`; bool [N]: the envs that got one."""
+        started = torch.zeros_like(mask)
+        for _, name, group in env.op_tables.groups(op_ids, mask):
+            primitive = self.get(env, name)
+            if primitive is not None:
+                primitive.begin(env, op_ids, group)
+                started |= group
+        return started
+
+    def active(self, env: Any) -> torch.Tensor:
+        """bool [N]: envs inside some primitive."""
+        out = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        for p in self._running():
+            if id(env) in p._runs:
+                out |= p.active_in(env)
+        return out
+
+    def act(self, env: Any, action: torch.Tensor) -> torch.Tensor:
+        """`action` [N, 5] with the rows of envs inside a primitive replaced by its actions."""
+        for p in self._running():
+            if id(env) in p._runs and bool(p.active_in(env).any()):
+                action = torch.where(p.active_in(env)[:, None], p.act(env), action)
+        return action
+
+    def after_step(self, env: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """(ended, reached): bool [N] envs whose primitive ended this step, and where it ended
+        at its goal."""
+        ended = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        reached = torch.zeros_like(ended)
+        for p in self._running():
+            if id(env) in p._runs and bool(p.active_in(env).any()):
+                done = p.after_step(env)
+                ended |= done
+                reached |= done & p.reached_in(env)
+        return ended, reached
+
+    def __call__(self, env: Any, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Run every env's primitive to its end in envs `mask`; bool [N] reached (True where an
+        env's operator has none)."""
         reached = torch.ones_like(mask)
-        lifted = env._op_lifted[op_ids]
-        for li, op in enumerate(env.operators):
-            group = mask & (lifted == li)
-            if not bool(group.any()):
-                continue
-            primitive = self.get(env, op.name)
+        for _, name, group in env.op_tables.groups(op_ids, mask):
+            primitive = self.get(env, name)
             if primitive is not None:
                 reached = torch.where(group, primitive(env, op_ids, group), reached)
         return reached
@@ -405,6 +617,5 @@ class Primitives:
         return {op: p.stats.record() for op, p in self._by_operator.items() if p is not None}
 
     def close(self) -> None:
-        for p in self._by_operator.values():
-            if p is not None:
-                p.close()
+        for p in self._running():
+            p.close()

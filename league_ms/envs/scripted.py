@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
@@ -112,8 +113,8 @@ class WaypointSkill:
 
     def controller_target(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The arm controller's current target TCP pose (base frame): position [N, 3], yaw [N]."""
-        target = control.arm_target_pose(self.env.agent)
-        return target.p, yaw_of(target.q)
+        p, q = self.env.arm_target()
+        return p, yaw_of(q)
 
     def act(self, args: torch.Tensor) -> torch.Tensor:
         """[N, 5] actions for ground operators with object indices `args` [N, arity]."""
@@ -282,6 +283,52 @@ class SideInsert(WaypointSkill):
 
 
 # --------------------------------------------------------------------------------------------
+# The scripted skills as the plan runner's skill policies
+
+
+def _own_ids(env: LeagueTaskEnv, operator: str, op_ids: torch.Tensor, mask: torch.Tensor):
+    """op_ids with the rows outside `mask` replaced by an instance of `operator` (EXTRACT and the
+    scripted skills need a valid binding of their own operator in every row)."""
+    li = [op.name for op in env.operators].index(operator)
+    placeholder = int((env.op_tables.lifted == li).nonzero()[0, 0])
+    return torch.where(mask, op_ids, torch.full_like(op_ids, placeholder))
+
+
+class ScriptedSkill:
+    """The task's privileged scripted controller for one lifted operator."""
+
+    def __init__(self, operator: str, config: Any = None, skill: Any = None) -> None:
+        self.operator = operator
+        self.config = config
+        self._skills: dict[int, Any] = {}
+        self._given = skill
+        """A built WaypointSkill to use (its env's), instead of the task's own."""
+
+    def _skill(self, env: LeagueTaskEnv) -> Any:
+        if self._given is not None:
+            return self._given
+        key = id(env)
+        if key not in self._skills:
+            skills = env.scripted_skills(self.config)
+            if self.operator not in skills:
+                raise KeyError(f"{type(env).__name__} has no scripted skill for {self.operator}")
+            self._skills[key] = skills[self.operator]
+        return self._skills[key]
+
+    def reset(self, env: LeagueTaskEnv, mask: torch.Tensor) -> None:
+        self._skill(env).reset(mask)
+
+    def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        args = env.operator_args(_own_ids(env, self.operator, op_ids, mask))
+        return self._skill(env).act(args)
+
+
+def scripted_skills(env: LeagueTaskEnv) -> dict[str, ScriptedSkill]:
+    """A ScriptedSkill for every lifted operator of the task."""
+    return {op.name: ScriptedSkill(op.name) for op in env.operators}
+
+
+# --------------------------------------------------------------------------------------------
 # Executor
 
 
@@ -323,47 +370,85 @@ def execute_plan(
     skills: dict[str, WaypointSkill] | None = None,
     on_step: Callable[[GroundOperator, int, dict], None] | None = None,
 ) -> PlanExecution:
-    """Run `plan` with scripted skills (the task's `scripted_skills()` unless given).
+    """Run `plan` in every env with scripted skills (the task's `scripted_skills()` unless given).
 
-    `env` may be wrapped (steps go through the wrappers); every env runs the same plan. Each
-    operator runs until its effects hold in all envs or `horizon` steps have passed.
+    `env` may be wrapped (steps go through the wrappers). Each env runs through the plan on its
+    own (league_ms.envs.plan_runner): an operator runs until its effects hold in that env or
+    `horizon` steps pass, then the env goes on. An operator's traces are [steps, N], `steps`
+    the longest env's; an env that finished it sooner repeats its last value.
     """
+    from league_ms.envs.plan_runner import PlanRunner
+
     base: LeagueTaskEnv = env.unwrapped
-    skills = skills if skills is not None else base.scripted_skills()
-    outcomes = []
-    info: dict = {}
-    for op in plan:
-        if op.name not in skills:
-            raise ScriptedSkillError(f"no scripted skill for operator {op.name}")
-        skill = skills[op.name]
-        skill.reset()
-        ids = base.ground_operator_ids(op)
-        args = base.operator_args(ids)
+    waypoints = skills if skills is not None else base.scripted_skills()
+    missing = sorted({op.name for op in plan} - set(waypoints))
+    if missing:
+        raise ScriptedSkillError(f"no scripted skill for operator {missing[0]}")
+    policies = {name: ScriptedSkill(name, skill=w) for name, w in waypoints.items()}
+    n = base.num_envs
+    traces: list[dict[str, list]] = [
+        {"rewards": [[] for _ in range(n)], "progress": [[] for _ in range(n)], "pre": None}
+        for _ in plan
+    ]
+
+    def record_start(idx: torch.Tensor, ops: list[GroundOperator]) -> None:
         atoms = base.current_atoms()
-        pre_mask = base.atom_index.mask(op.preconditions).to(base.device)
-        pre = (atoms | ~pre_mask).all(-1)
-        rewards, progress = [], []
-        steps = 0
-        for steps in range(1, horizon + 1):
-            _, _, _, _, info = env.step(skill.act(args))
-            rewards.append(base.operator_reward(ids, atoms=info["atoms"]))
-            progress.append(info["task_progress"])
-            if on_step is not None:
-                on_step(op, steps, info)
-            if bool(base.effects_hold(ids, info["atoms"]).all()):
-                break
+        for i in idx.tolist():
+            stage = runner.cursor[i]
+            pre = base.op_tables.preconditions_hold(base.ground_operator_ids(plan[stage]), atoms)
+            if traces[stage]["pre"] is None:
+                traces[stage]["pre"] = pre.clone()
+            traces[stage]["pre"][i] = pre[i]
+
+    runner = PlanRunner(base, policies, None, horizon, record_start, stepper=env)
+    runner.load([list(plan) for _ in range(n)])
+    while bool(runner.running.any()):
+        stages = list(runner.cursor)
+        running = runner.running.clone()
+        ends = runner.step()
+        info = runner.last_info
+        rewards = base.operator_reward(runner.op_ids, atoms=info["atoms"])
+        for i in running.nonzero()[:, 0].tolist():
+            tr = traces[stages[i]]
+            tr["rewards"][i].append(rewards[i])
+            tr["progress"][i].append(info["task_progress"][i])
+        if on_step is not None:
+            for k in sorted({stages[i] for i in running.nonzero()[:, 0].tolist()}):
+                on_step(plan[k], len(traces[k]["rewards"][0]), info)
+        for e in ends:
+            runner.advance(e.env)  # the next operator, whether or not the effects hold
+    outcomes = []
+    for k, op in enumerate(plan):
+        tr = traces[k]
+        steps = max((len(r) for r in tr["rewards"]), default=0)
         outcomes.append(
             OperatorOutcome(
                 op,
                 steps,
-                base.effects_hold(ids),
-                pre,
-                torch.stack(rewards),
-                torch.stack(progress),
+                _held_after(tr, base),
+                tr["pre"] if tr["pre"] is not None else torch.zeros(n, dtype=torch.bool),
+                _stack_padded(tr["rewards"], steps, base.device),
+                _stack_padded(tr["progress"], steps, base.device),
             )
         )
     success = base.goal_holds()
-    final_progress = (
-        info["task_progress"] if info else torch.zeros(base.num_envs, device=base.device)
-    )
-    return PlanExecution(outcomes, success, final_progress)
+    final = runner.last_info.get("task_progress", torch.zeros(n, device=base.device))
+    return PlanExecution(outcomes, success, final)
+
+
+def _held_after(trace: dict, env: LeagueTaskEnv) -> torch.Tensor:
+    """bool [N]: the operator's effects held when each env left it (R_psi = 1 exactly then)."""
+    last = [r[-1] if r else torch.tensor(0.0) for r in trace["rewards"]]
+    return torch.stack([torch.as_tensor(v) for v in last]).to(env.device) >= 1.0
+
+
+def _stack_padded(rows: list[list[torch.Tensor]], steps: int, device) -> torch.Tensor:
+    """[steps, N] from per-env traces of different lengths (a short one repeats its last)."""
+    cols = []
+    for r in rows:
+        vals = [torch.as_tensor(v, device=device).float() for v in r] or [
+            torch.tensor(0.0, device=device)
+        ]
+        vals += [vals[-1]] * (steps - len(vals))
+        cols.append(torch.stack(vals[: max(steps, 1)]))
+    return torch.stack(cols, dim=1) if cols else torch.zeros((steps, 0), device=device)

@@ -253,8 +253,8 @@ class SkillObservation:
         env = self.env
         s = env.step_state()
         tcp = s.tcp
-        target = control.arm_target_pose(env.agent)
-        lead = torch.zeros_like(tcp[:, :3]) if target is None else target.p - tcp[:, :3]
+        target = env.arm_target()
+        lead = torch.zeros_like(tcp[:, :3]) if target is None else target[0] - tcp[:, :3]
         return torch.cat(
             [
                 tcp[:, :3],
@@ -286,9 +286,9 @@ class SkillObservation:
         """[N, dim] observations for ground operators `op_ids` ([N] env.ground_operators ids)."""
         env = self.env
         ids = env.ground_operator_ids(op_ids)
-        if bool((env._op_lifted[ids] != env.operators.index(self.operator)).any()):
+        if bool((env.op_tables.lifted[ids] != env.operators.index(self.operator)).any()):
             raise SkillEnvError(f"EXTRACT of {self.operator.name} got another operator's ids")
-        args = env._op_args[ids]  # [N, max_arity]
+        args = env.op_tables.args[ids]  # [N, max_arity]
         feats = env.object_features()
         robot = self.robot_state()
         parts = [robot]
@@ -311,7 +311,7 @@ class SkillObservation:
 
 def gripper_hold_action(env: LeagueTaskEnv) -> torch.Tensor:
     """[N] normalised gripper action that keeps the gripper's current position target."""
-    return control.gripper_hold_action(env.agent)
+    return env.gripper_hold_action()
 
 
 # ------------------------------------------------------------------------------------------
@@ -365,7 +365,7 @@ class SkillEnv:
         dev = self.device
         self.set_pool(pool)
         li = env.operators.index(self.operator)
-        self.instance_ops = (env._op_lifted == li).nonzero()[:, 0]
+        self.instance_ops = (env.op_tables.lifted == li).nonzero()[:, 0]
         """Ids (into env.ground_operators) of all ground instances of the lifted operator."""
         self.instance_labels = [str(env.ground_operators[i]) for i in self.instance_ops.tolist()]
         """`Pick(cube1, table)`, ...: info["instance"] indexes this list."""
@@ -382,7 +382,7 @@ class SkillEnv:
         """[N] policy steps in the current episode."""
         self.approach_reached = torch.ones(n, dtype=torch.bool, device=dev)
         """[N] whether the episode's transition primitive reached its pose (True if none ran)."""
-        self.frame = torch.zeros((n, env._op_add.shape[1]), dtype=torch.bool, device=dev)
+        self.frame = torch.zeros((n, env.op_tables.add.shape[1]), dtype=torch.bool, device=dev)
         """[N, atoms] the episode's frame atoms (`verify="full"`; all False otherwise)."""
 
     # ---------------------------------------------------------------------------------- API
@@ -510,7 +510,7 @@ class SkillEnv:
         if self.cfg.verify == "full":  # the atoms op leaves alone, as they are after the approach
             ids = self.op_ids[idx]
             atoms = self.env.current_atoms()[idx]
-            self.frame[idx] = atoms & ~self.env._op_add[ids] & ~self.env._op_del[ids]
+            self.frame[idx] = atoms & ~self.env.op_tables.add[ids] & ~self.env.op_tables.delete[ids]
 
 
 def _gather(tree: Any, rows: torch.Tensor) -> Any:

@@ -340,78 +340,69 @@ def collect_start_states(
     hold, the state is recorded with that binding (source "scripted"). Envs whose scripted skill
     fails (no effects within `horizon`) end their episode early.
     """
+    from tqdm.auto import tqdm
+
+    from league_ms.envs.plan_runner import PlanRunner
+    from league_ms.envs.scripted import ScriptedSkill
+
     cfg = config or CollectConfig()
     pool = pool if pool is not None else StartStatePool.for_env(env, operator)
     if pool.operator != operator:
         raise StartStateError(f"collect_start_states({operator!r}) got a pool of {pool.operator}")
-    skills = skills if skills is not None else env.scripted_skills()
+    waypoints = skills if skills is not None else env.scripted_skills()
     lifted = [op.name for op in env.operators]
     if operator not in lifted:
         raise StartStateError(f"{type(env).__name__} has no lifted operator {operator!r}")
-    missing = sorted(set(lifted) - set(skills))
-    dev, num = env.device, env.num_envs
+    num = env.num_envs
     max_eps = cfg.max_episodes if cfg.max_episodes is not None else 10 * n // num + 10
-    target_li = lifted.index(operator)
-    pre_masks = torch.stack(
-        [env.atom_index.mask(op.preconditions) for op in env.ground_operators]
-    ).to(dev)
-    from tqdm.auto import tqdm
-
     bar = tqdm(total=n, disable=not cfg.progress, desc=f"start states {operator}", unit="state")
     start_len = len(pool)
-    arange = torch.arange(num, device=dev)
+    recorded = [0] * num
+
+    def record(idx: torch.Tensor, ops: list[GroundOperator]) -> None:
+        atoms = env.current_atoms()
+        want = [
+            (i, op)
+            for i, op in zip(idx.tolist(), ops, strict=True)
+            if op.name == operator and op.applicable(env.atom_index.row_to_atoms(atoms[i].cpu()))
+        ][: n - (len(pool) - start_len)]
+        if want:
+            rows = torch.tensor([i for i, _ in want], device=env.device)
+            pool.add_from_env(env, rows, [op for _, op in want], source="scripted")
+            bar.update(len(want))
+        for i, _ in want:
+            recorded[i] += 1
+            if recorded[i] >= cfg.per_episode:
+                runner.stop(i)
+        if len(pool) - start_len >= n:
+            for i in range(num):
+                runner.stop(i)
+        from league_ms.envs.plan_runner import START
+
+        lacking = sorted(
+            {
+                op.name
+                for i, op in zip(idx.tolist(), ops, strict=True)
+                if int(runner.phase[i]) == START and op.name not in waypoints
+            }
+        )
+        if lacking:
+            raise StartStateError(
+                f"no scripted skill for {lacking} on the way to {operator} in {type(env).__name__}"
+            )
+
+    def on_end(end) -> None:
+        (runner.advance if end.effects else runner.stop)(end.env)
+
+    policies = {name: ScriptedSkill(name, skill=w) for name, w in waypoints.items()}
+    runner = PlanRunner(env, policies, None, cfg.horizon, record)
     for episode in range(max_eps):
         if len(pool) - start_len >= n:
             break
         env.reset(seed=seed + episode)
-        plans = [[env.ground_operator_index[op] for op in env.oracle_plan(i)] for i in range(num)]
-        length = torch.tensor([len(p) for p in plans], device=dev)
-        width = max(1, int(length.max()))
-        plan = torch.tensor([p + [0] * (width - len(p)) for p in plans], device=dev)
-        cursor = torch.zeros(num, dtype=torch.long, device=dev)
-        op_steps = torch.zeros(num, dtype=torch.long, device=dev)
-        recorded = torch.zeros(num, dtype=torch.long, device=dev)
-        alive = length > 0
-        checked = torch.zeros(num, dtype=torch.bool, device=dev)  # current step already recorded
-        for skill in skills.values():
-            skill.reset()
-        while bool(alive.any()) and len(pool) - start_len < n:
-            cur = plan[arange, cursor.clamp(max=width - 1)]
-            atoms = env.current_atoms()
-            pre = (atoms | ~pre_masks[cur]).all(-1)
-            want = alive & ~checked & (env._op_lifted[cur] == target_li) & pre
-            checked |= alive
-            if bool(want.any()):
-                idx = want.nonzero()[:, 0][: n - (len(pool) - start_len)]
-                ops = [env.ground_operators[i] for i in cur[idx].tolist()]
-                pool.add_from_env(env, idx, ops, source="scripted")
-                bar.update(len(idx))
-                recorded[idx] += 1
-                alive &= recorded < cfg.per_episode
-                if not bool(alive.any()):
-                    break
-            running = env._op_lifted[cur]
-            needed = {lifted[i] for i in running[alive].unique().tolist()}
-            if needed & set(missing):
-                raise StartStateError(
-                    f"no scripted skill for {sorted(needed & set(missing))} on the way to "
-                    f"{operator} in {type(env).__name__}"
-                )
-            action = torch.zeros((num, 5), device=dev)
-            args = env._op_args[cur]
-            for name in needed:
-                act = skills[name].act(args)
-                use = alive & (running == lifted.index(name))
-                action = torch.where(use[:, None], act, action)
-            _, _, _, _, info = env.step(action)
-            op_steps += 1
-            done_op = alive & env.effects_hold(cur, info["atoms"])
-            cursor += done_op.long()
-            op_steps = torch.where(done_op, 0, op_steps)
-            checked &= ~done_op
-            for skill in skills.values():
-                skill.reset(done_op)
-            alive &= (cursor < length) & (op_steps < cfg.horizon)
+        recorded[:] = [0] * num
+        runner.load([env.oracle_plan(i) for i in range(num)])
+        runner.run(on_end)
     bar.close()
     got = len(pool) - start_len
     if got < n:

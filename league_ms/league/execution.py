@@ -11,9 +11,11 @@ For every env (envs may differ in symbolic state, so each gets its own plan):
         verify: F(x_Psi^(l-1), w_l) is a subset of PARSE(x*)   (config.verify = "full"), or only
                 EFF+ hold and EFF- do not                      (config.verify = "effects")
 
-Envs that run the same lifted operator share one policy call per step; envs that are done hold
-still while the others go on. Alg. 2 leaves open what follows a failed skill; here it is
-`ExecutionConfig.on_failure`:
+Each env follows its own plan through one `PlanRunner` (league_ms.envs.plan_runner): an env in its
+primitive phase takes primitive actions while the others' skills act in the same step; envs that
+run the same lifted operator share one policy call per step; envs that are done hold still, and
+only the steps of envs that run are counted. Alg. 2 leaves open what follows a failed skill;
+here it is `ExecutionConfig.on_failure`:
 
 - "end": the env's episode ends at its first failure (the paper's curriculum setting: the failure
   and its start state go to the curriculum, the env stops);
@@ -30,10 +32,9 @@ from typing import Any, Literal
 
 import torch
 
-from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.plan_runner import PlanRunner
 from league_ms.envs.primitives import PRIMITIVE_MODES, Primitives
-from league_ms.envs.skill_env import gripper_hold_action
 from league_ms.envs.start_pool import _tree_map
 from league_ms.envs.transitions import APPROACH_HEIGHT
 from league_ms.league.skills import SkillPolicy
@@ -122,7 +123,12 @@ class ExecutionResult:
     plan_errors: dict[int, str]
     """env -> why no plan was found (such envs execute nothing)."""
     env_steps: int
-    """Simulator steps taken, summed over envs (policy steps and transition primitives)."""
+    """Steps of the envs that ran, summed over envs: policy steps + primitive steps (envs
+    that finished, stopped or were not run cost nothing, whatever the batch did)."""
+    policy_steps: int = 0
+    """...of which the skills acted."""
+    primitive_steps: int = 0
+    """...of which transition primitives moved the robot."""
 
 
 def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperator]:
@@ -149,114 +155,80 @@ def try_solve_task(
     cfg: ExecutionConfig | None = None,
     approaches: Primitives | None = None,
     keep_success_states: bool = False,
+    mask: torch.Tensor | None = None,
 ) -> ExecutionResult:
-    """Run Alg. 2 in every env of `env` (a LeagueTaskEnv, possibly wrapped) from its current state.
+    """Run Alg. 2 in the envs of `mask` (default all) of `env` (a LeagueTaskEnv, possibly
+    wrapped) from their current states; the other envs hold still and cost nothing.
 
     `skills` maps lifted operator names to policies. Steps go through the wrappers of `env` (so a
-    video recorder sees them); the transition primitives step the unwrapped env. With
-    `keep_success_states`, successful attempts keep their start state too (rehearsal pools).
+    video recorder sees them). With `keep_success_states`, successful attempts keep their start
+    state too (rehearsal pools).
     """
     cfg = cfg or ExecutionConfig()
     base: LeagueTaskEnv = env.unwrapped
-    n, dev = base.num_envs, base.device
+    n = base.num_envs
+    run_env = torch.ones(n, dtype=torch.bool) if mask is None else mask.cpu().bool()
     approaches = approaches or make_primitives(cfg)
     missing = sorted({op.name for op in base.operators} - set(skills))
-    steps0 = base.elapsed_steps.clone()
 
-    plans: list[list[GroundOperator]] = []
+    # x_Psi = PARSE(x); plan = SEARCH(x_Psi, g, GROUND(O, Omega)), per env
+    plans: list[list[GroundOperator]] = [[] for _ in range(n)]
     plan_errors: dict[int, str] = {}
     for i in range(n):
+        if not bool(run_env[i]):
+            continue
         try:
-            plans.append(_plan(base, i, cfg))
+            plans[i] = _plan(base, i, cfg)
         except (PlanningFailure, PlanningTimeout) as e:
-            plans.append([])
             plan_errors[i] = str(e)
     needed = sorted({op.name for p in plans for op in p} & set(missing))
     if needed:
         raise KeyError(f"no skill policy for operator(s) {needed} (have {sorted(skills)})")
 
-    stage = [0] * n
-    retries = [0] * n
-    active = torch.tensor([bool(p) for p in plans], device=dev)
-    starting = active.clone()
-    t = torch.zeros(n, dtype=torch.long, device=dev)
-    op_ids = torch.zeros(n, dtype=torch.long, device=dev)
     start_atoms = base.current_atoms().clone()
     start_states: dict[int, dict] = {}
+
+    def record_start(idx: torch.Tensor, ops: list[GroundOperator]) -> None:
+        """s* and x_Psi before the stage's primitive moves the env (recorded for failures)."""
+        snapshot = base.get_state_dict(idx)
+        for k, i in enumerate(idx.tolist()):
+            start_states[i] = _tree_map(snapshot, lambda t, k=k: t[k : k + 1].cpu().clone())
+        start_atoms[idx] = base.current_atoms()[idx]
+
+    runner = PlanRunner(base, skills, approaches, cfg.horizon, record_start, stepper=env)
+    runner.load(plans)
+    retries = [0] * n
     attempts: list[SkillAttempt] = []
     failures: list[SkillFailure] = []
-    names = [op.name for op in base.operators]
-
-    last_info: dict = {}
-    while bool(active.any()):
-        if bool(starting.any()):
-            idx = starting.nonzero()[:, 0]
-            for i in idx.tolist():
-                op_ids[i] = base.ground_operator_index[plans[i][stage[i]]]
-            snapshot = base.get_state_dict(idx)
-            for k, i in enumerate(idx.tolist()):
-                start_states[i] = _tree_map(snapshot, lambda t, k=k: t[k : k + 1].cpu().clone())
-            start_atoms[idx] = base.current_atoms()[idx]
-            approaches(base, op_ids, starting)
-            lifted = base._op_lifted[op_ids]
-            for li, name in enumerate(names):
-                group = starting & (lifted == li)
-                if bool(group.any()):
-                    skills[name].reset(base, group)
-            t[starting] = 0
-            starting[:] = False
-
-        action = torch.zeros((n, control.ACTION_DIM), device=dev)
-        action[:, 4] = gripper_hold_action(base)
-        lifted = base._op_lifted[op_ids]
-        for li, name in enumerate(names):
-            group = active & (lifted == li)
-            if bool(group.any()):
-                a = skills[name].act(base, op_ids, group).to(dev)
-                action = torch.where(group[:, None], a, action)
-        last_info = env.step(action)[-1]
-        t += active.long()
-
-        atoms = base.current_atoms()
-        held = base.effects_hold(op_ids, atoms) & active
-        ended = held | ((t >= cfg.horizon) & active)
-        if not bool(ended.any()):
-            continue
-        reward = base.operator_reward(op_ids, atoms=atoms)
-        for i in ended.nonzero()[:, 0].tolist():
-            op = plans[i][stage[i]]
-            verified = bool(held[i]) and (
-                cfg.verify == "effects" or _expected_holds(base, op, start_atoms[i], atoms[i])
+    while bool(runner.running.any()):
+        # for each w_l: primitive, then pi[lifted(w_l)] until EFF holds or H steps
+        for end in runner.step():
+            i, op = end.env, end.op
+            atoms = base.current_atoms()[i]
+            # verify: F(x_Psi^(l-1), w_l) subset of PARSE(x*)
+            verified = end.effects and (
+                cfg.verify == "effects" or _expected_holds(base, op, start_atoms[i], atoms)
             )
             kept = start_states[i] if verified and keep_success_states else None
-            attempts.append(
-                SkillAttempt(op.name, op, i, verified, int(t[i]), float(reward[i]), kept)
-            )
+            attempts.append(SkillAttempt(op.name, op, i, verified, end.steps, end.reward, kept))
             if verified:
-                stage[i] += 1
-                if stage[i] == len(plans[i]):
-                    active[i] = False
-                else:
-                    starting[i] = True
+                runner.advance(i)
                 continue
-            reason = "side_effects" if bool(held[i]) else "horizon"
+            reason = "side_effects" if end.effects else "horizon"
             failures.append(SkillFailure(op.name, op, i, start_states[i], reason))
             if cfg.on_failure == "retry" and retries[i] < cfg.max_retries:
                 retries[i] += 1
                 if cfg.replan and not op.applicable(base.symbolic_state(i)):
                     try:
-                        plans[i], stage[i] = _plan(base, i, cfg), 0
+                        runner.restart(i, _plan(base, i, cfg))
                     except (PlanningFailure, PlanningTimeout) as e:
                         plan_errors[i] = f"replanning after {op} failed: {e}"
-                        active[i] = False
-                        continue
-                    if not plans[i]:
-                        active[i] = False
-                        continue
-                starting[i] = True
+                        runner.stop(i)
+                else:
+                    runner.restart(i)
             else:
-                active[i] = False
-
+                runner.stop(i)
+    last_info = runner.last_info
     info = last_info or base.get_info()  # get_info() evaluates again: only if nothing ran
     return ExecutionResult(
         success=base.goal_holds().clone(),
@@ -265,7 +237,9 @@ def try_solve_task(
         attempts=attempts,
         failures=failures,
         plan_errors=plan_errors,
-        env_steps=int((base.elapsed_steps - steps0).sum()),
+        env_steps=int((runner.policy_steps + runner.primitive_steps).sum()),
+        policy_steps=int(runner.policy_steps.sum()),
+        primitive_steps=int(runner.primitive_steps.sum()),
     )
 
 

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import torch
 
 from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.scripted import ScriptedSkill, _own_ids, scripted_skills  # noqa: F401
 from league_ms.envs.skill_env import SkillObservation
 
 
@@ -27,14 +28,6 @@ class SkillPolicy(Protocol):
 
     def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """[N, 5] actions; rows outside `mask` are ignored by the caller."""
-
-
-def _own_ids(env: LeagueTaskEnv, operator: str, op_ids: torch.Tensor, mask: torch.Tensor):
-    """op_ids with the rows outside `mask` replaced by an instance of `operator` (EXTRACT and the
-    scripted skills need a valid binding of their own operator in every row)."""
-    li = [op.name for op in env.operators].index(operator)
-    placeholder = int((env._op_lifted == li).nonzero()[0, 0])
-    return torch.where(mask, op_ids, torch.full_like(op_ids, placeholder))
 
 
 class LearnedSkill:
@@ -68,33 +61,3 @@ class LearnedSkill:
     def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         obs = self.observation(env)(_own_ids(env, self.operator, op_ids, mask))
         return self.learner.act(obs, deterministic=self.deterministic)
-
-
-class ScriptedSkill:
-    """The task's privileged scripted controller for one lifted operator."""
-
-    def __init__(self, operator: str, config: Any = None) -> None:
-        self.operator = operator
-        self.config = config
-        self._skills: dict[int, Any] = {}
-
-    def _skill(self, env: LeagueTaskEnv) -> Any:
-        key = id(env)
-        if key not in self._skills:
-            skills = env.scripted_skills(self.config)
-            if self.operator not in skills:
-                raise KeyError(f"{type(env).__name__} has no scripted skill for {self.operator}")
-            self._skills[key] = skills[self.operator]
-        return self._skills[key]
-
-    def reset(self, env: LeagueTaskEnv, mask: torch.Tensor) -> None:
-        self._skill(env).reset(mask)
-
-    def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        args = env.operator_args(_own_ids(env, self.operator, op_ids, mask))
-        return self._skill(env).act(args)
-
-
-def scripted_skills(env: LeagueTaskEnv) -> dict[str, SkillPolicy]:
-    """A ScriptedSkill for every lifted operator of the task."""
-    return {op.name: ScriptedSkill(op.name) for op in env.operators}

@@ -45,11 +45,40 @@ def test_outlier_frame_is_rejected_and_poses_are_averaged():
         filt.update(frame({"cube": T}))
     est = filt.estimate().objects["cube"]
     assert est.n_observations == 6 and est.n_outliers == 1 and est.n_frames == 7
-    mean_t = np.mean([T[:3, 3] for T in samples], axis=0)
-    np.testing.assert_allclose(est.T_base_obj[:3, 3], mean_t, atol=1e-12)
+    median_t = np.median([T[:3, 3] for T in samples], axis=0)
+    np.testing.assert_allclose(est.T_base_obj[:3, 3], median_t, atol=1e-12)
     single_err = np.mean([pose_distance(T, truth)[0] for T in samples])
     assert pose_distance(est.T_base_obj, truth)[0] < single_err  # averaging helps
     assert est.translation_spread < 0.005 and est.rotation_spread_deg < 2.0
+
+
+def test_one_bad_frame_inside_the_gates_cannot_move_the_estimate():
+    """Four good frames and one 8 mm / 4 deg off (inside the 1 cm / 5 deg gates): a mean would
+    move 1.6 mm / 0.8 deg towards it; the median stays within the good frames' spread."""
+    rng = np.random.default_rng(2)
+    truth = make_transform(rot_z(-0.7), [0.25, 0.05, 0.02])
+    good = [noisy(truth, rng, t_sigma=0.0003, r_sigma_deg=0.1) for _ in range(4)]
+    bad = make_transform(rot_z(-0.7 + np.radians(4.0)), truth[:3, 3] + [0.008, 0.0, 0.0])
+    filt = TemporalFilter(["cube"], config=FilterConfig(window=5, min_observations=3))
+    for T in [good[0], good[1], bad, good[2], good[3]]:
+        filt.update(frame({"cube": T}))
+    est = filt.estimate().objects["cube"]
+    assert est.n_outliers == 0  # it is not rejected ...
+    mean = np.mean([T[:3, 3] for T in [*good, bad]], axis=0)
+    assert np.linalg.norm(mean - truth[:3, 3]) > 0.0015
+    dt, dr = pose_distance(est.T_base_obj, truth)
+    assert dt < 0.0006 and dr < 0.3  # ... and yet it does not pull the estimate
+
+
+def test_estimate_reports_support_and_uncertainty():
+    T = make_transform(np.eye(3), [0.1, 0.0, 0.02])
+    filt = TemporalFilter(["cube"], config=FilterConfig(window=3, min_observations=2))
+    for std, support in [(0.0004, "table"), (0.0006, "table"), (0.002, None)]:
+        obs = ObjectObservation("cube", T, (1,), 0.1, (), support, std, 0.2)
+        filt.update(FrameEstimate({"cube": obs}, {}, {}, EMPTY))
+    est = filt.estimate().objects["cube"]
+    assert est.support == "table" and est.position_std == pytest.approx(0.0006)
+    assert est.rotation_std_deg == pytest.approx(0.2)
 
 
 def test_window_keeps_only_recent_frames():

@@ -9,6 +9,7 @@ from league_ms.perception import (
     CameraModel,
     DrawerSpec,
     FrameDetections,
+    FusionConfig,
     ObjectSpec,
     ObservationStatus,
     TagDetection,
@@ -32,6 +33,8 @@ TOP = TagMount(0, 0.04, make_transform(np.eye(3), [0, 0, H]))
 SIDE_X = TagMount(1, 0.04, make_transform(rot_z(np.pi / 2) @ rot_x(np.pi / 2), [H, 0, 0]))
 SIDE_Y = TagMount(2, 0.04, make_transform(rot_x(np.pi / 2), [0, -H, 0]))
 CUBE = ObjectSpec("cube", (TOP, SIDE_X, SIDE_Y))
+FREE = FusionConfig(max_position_std=1.0, max_rotation_std_deg=180.0)
+"""Uncertainty gates off: these tests are about fusion (test_support covers the gates)."""
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +89,7 @@ def test_candidates_are_chosen_by_joint_reprojection_not_detector_order(camera):
         top.tag_id, top.size, top.corners, top.T_cam_tag_alt, top.T_cam_tag, 0.01, 1.0, 100.0, 0, 30
     )
     for dets_in in ([swapped], [swapped, dets[1]]):
-        fused = estimate_frame(frame(camera, dets_in), [CUBE]).objects["cube"]
+        fused = estimate_frame(frame(camera, dets_in), [CUBE], config=FREE).objects["cube"]
         dt, dr = pose_distance(fused.T_base_obj, T)
         assert dt < 1e-6 and dr < 1e-4
 
@@ -108,7 +111,7 @@ def test_inconsistent_tags_are_dropped_or_make_the_object_inconsistent(camera):
 def test_unseen_object_is_missing_with_its_tags_named(camera):
     other = ObjectSpec("other", (TagMount(7, 0.04, np.eye(4)), TagMount(8, 0.04, np.eye(4))))
     T = make_transform(np.eye(3), [0, 0, H])
-    est = estimate_frame(frame(camera, [detection(camera, TOP, T)]), [CUBE, other])
+    est = estimate_frame(frame(camera, [detection(camera, TOP, T)]), [CUBE, other], config=FREE)
     assert set(est.objects) == {"cube"}
     assert est.missing["other"].status is ObservationStatus.NOT_SEEN
     assert "tag 7 not detected" in est.missing["other"].message
@@ -129,7 +132,7 @@ def drawer_setup(camera, q: float, T_base_cab: np.ndarray):
 def test_drawer_joint_along_its_axis(camera, q):
     T_cab = make_transform(rot_z(-0.5), [-0.1, 0.05, 0.0])
     cab, spec, dets = drawer_setup(camera, q, T_cab)
-    est = estimate_frame(frame(camera, dets), [cab], [spec])
+    est = estimate_frame(frame(camera, dets), [cab], [spec], FREE)
     d = est.drawers["drawer"]
     assert abs(d.q - q) < 1e-6 and d.off_axis < 1e-6 and d.rotation_deg < 1e-3
 
@@ -137,15 +140,15 @@ def test_drawer_joint_along_its_axis(camera, q):
 def test_drawer_failures_are_reported(camera):
     T_cab = make_transform(rot_z(-0.5), [-0.1, 0.05, 0.0])
     cab, spec, dets = drawer_setup(camera, 0.35, T_cab)  # beyond the 0.2 m limit
-    est = estimate_frame(frame(camera, dets), [cab], [spec])
+    est = estimate_frame(frame(camera, dets), [cab], [spec], FREE)
     assert est.missing["drawer"].status is ObservationStatus.OUT_OF_RANGE
-    est = estimate_frame(frame(camera, dets[1:]), [cab], [spec])  # cabinet tag unseen
+    est = estimate_frame(frame(camera, dets[1:]), [cab], [spec], FREE)  # cabinet tag unseen
     assert est.missing["drawer"].status is ObservationStatus.PARENT_MISSING
     assert "cabinet" in est.missing["drawer"].message
     # the front tag moved sideways: not a drawer motion
     shifted = TagMount(5, 0.04, make_transform(np.eye(3), [0.05, 0.04, 0]) @ spec.tag.T_obj_tag)
     dets2 = [dets[0], detection(camera, shifted, T_cab)]
-    est = estimate_frame(frame(camera, dets2), [cab], [spec])
+    est = estimate_frame(frame(camera, dets2), [cab], [spec], FREE)
     assert est.missing["drawer"].status is ObservationStatus.OFF_AXIS
     assert "off the axis" in est.missing["drawer"].message
 

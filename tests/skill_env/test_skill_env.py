@@ -52,7 +52,7 @@ def test_scripted_pick_through_skill_env_succeeds_exactly_when_effects_hold(
         op = task_env.ground_operators[int(se.op_ids[0])]
         assert str(op) == label
         for t in range(1, 61):  # noqa: B007 (t is checked after the loop)
-            r = se.step(skill.act(task_env._op_args[se.op_ids]))
+            r = se.step(skill.act(task_env.op_tables.args[se.op_ids]))
             holds = op.effects_hold(task_env.symbolic_state(0))  # the pure symbolic check
             assert bool(r.info["success"][0]) == holds
             assert bool(r.terminated[0]) == holds
@@ -197,7 +197,7 @@ def test_full_verify_passes_the_scripted_place(task_env, place_pool):
         se.reset_to([row_of(place_pool, label)])
         skill.reset()
         for _ in range(80):
-            r = se.step(skill.act(task_env._op_args[se.op_ids]))
+            r = se.step(skill.act(task_env.op_tables.args[se.op_ids]))
             assert bool(r.info["frame_kept"][0]), f"{label} lost a frame atom"
             if bool(r.terminated[0]):
                 break

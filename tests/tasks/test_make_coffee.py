@@ -133,7 +133,7 @@ def test_same_seed_same_episode(env) -> None:
     for _ in range(2):
         env.reset(seed=8)
         pull = u.scripted_skills()["Pull"]
-        args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet)"))]
+        args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet)"))]
         for _ in range(30):
             env.step(pull.act(args))
         runs.append(torch.cat(list(u.object_features().values()), -1))

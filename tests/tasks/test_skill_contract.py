@@ -169,7 +169,7 @@ def test_one_scripted_pull_earns_the_same_rewards_in_both_tasks(pair) -> None:
         u = env.unwrapped
         skill = u.scripted_skills()["Pull"]
         ids = u.ground_operator_ids(op_of(u, text))
-        args = u._op_args[ids]
+        args = u.op_tables.args[ids]
         rewards = []
         for _ in range(70):
             env.step(skill.act(args))

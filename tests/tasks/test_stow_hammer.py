@@ -150,7 +150,7 @@ def test_an_open_drawer_blocks_the_other_physically(env, first: int, second: int
     # the symbolic precondition forbids it; try anyway with the scripted Pull on the other one
     pull = u.scripted_skills()["Pull"]
     pull.reset()
-    args = u._op_args[u.ground_operator_ids(ground(u, f"Pull(cabinet{second})"))]
+    args = u.op_tables.args[u.ground_operator_ids(ground(u, f"Pull(cabinet{second})"))]
     longest = 0.0
     for _ in range(150):
         env.step(pull.act(args))
@@ -207,7 +207,7 @@ def test_save_restore_carries_joint_states(env) -> None:
     env.reset(seed=3)
     pull = u.scripted_skills()["Pull"]
     pull.reset()
-    args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
+    args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
     for _ in range(35):  # mid-pull: hand on the handle, drawer moving
         env.step(pull.act(args))
     ext = u.extensions().clone()
@@ -240,7 +240,7 @@ def test_same_seed_same_episode(env) -> None:
     for _ in range(2):
         env.reset(seed=11)
         pull = u.scripted_skills()["Pull"]
-        args = u._op_args[u.ground_operator_ids(ground(u, "Pull(cabinet0)"))]
+        args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet0)"))]
         for _ in range(30):
             env.step(pull.act(args))
         runs.append(torch.cat([x for x in u.object_features().values()], -1))
