@@ -184,7 +184,7 @@ class PrimitiveRunner:
         self.dec_aff[idx] = self.affordance(a, idx)
         is_skill = torch.zeros_like(need)
         is_skill[idx] = self.prim_is_skill[a]
-        lifted = env._op_lifted[self.prim_op[self.prim].clamp(min=0)]
+        lifted = env.op_tables.lifted[self.prim_op[self.prim].clamp(min=0)]
         for li, name in enumerate(self.names):
             group = is_skill & (lifted == li)
             if bool(group.any()):
@@ -201,7 +201,7 @@ class PrimitiveRunner:
         action = torch.cat([move[:, :4], grip[:, None]], -1)
         action = torch.where(alive[:, None], action, torch.zeros((n, 5), device=env.device))
         action[~alive, 4] = hold[~alive]
-        lifted = env._op_lifted[op_ids]
+        lifted = env.op_tables.lifted[op_ids]
         for li, name in enumerate(self.names):
             group = is_skill & (lifted == li)
             if bool(group.any()):
