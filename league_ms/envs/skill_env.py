@@ -384,6 +384,13 @@ class SkillEnv:
         """[N] whether the episode's transition primitive reached its pose (True if none ran)."""
         self.frame = torch.zeros((n, env.op_tables.add.shape[1]), dtype=torch.bool, device=dev)
         """[N, atoms] the episode's frame atoms (`verify="full"`; all False otherwise)."""
+        self.in_primitive = torch.zeros(n, dtype=torch.bool, device=dev)
+        """[N] envs inside their transition primitive (N > 1), acting by it, not the policy."""
+        self.policy_steps = 0
+        """Env steps the policy acted in, summed over envs, since construction."""
+        self.primitive_steps = 0
+        """Env steps transition primitives took, summed over envs (resets included)."""
+        self._counted = 0
 
     # ---------------------------------------------------------------------------------- API
 
@@ -435,19 +442,36 @@ class SkillEnv:
         return self.extract(self.op_ids)
 
     def step(self, action: torch.Tensor) -> StepResult:
+        """One step of every env. Envs inside their transition primitive (N > 1: a reset started
+        it) take the primitive's action instead of `action` and report `info["active"]` False:
+        no policy step, no reward, never done."""
         cfg, env = self.cfg, self.env
         a = torch.as_tensor(action, dtype=torch.float32, device=self.device)
-        _, _, _, _, info = env.step(a.reshape(self.num_envs, self.act_dim))
-        atoms = info["atoms"]
+        a = a.reshape(self.num_envs, self.act_dim)
+        active = ~self.in_primitive
+        if not bool(active.all()):
+            a = torch.where(active[:, None], a, self.approach.act(env))
+        env.step(a)
+        self.policy_steps += int(active.sum())
+        self.primitive_steps += int((~active).sum())
+        if not bool(active.all()):
+            ended = self.approach.after_step(env) & self.in_primitive
+            if bool(ended.any()):
+                reached = self.approach.reached_in(env)
+                self.approach_reached = torch.where(ended, reached, self.approach_reached)
+                self.in_primitive &= ~ended
+                self._set_frame(ended)
+        atoms = env.current_atoms()
         ids = self.op_ids.clone()
         r_psi = env.operator_reward(ids, atoms=atoms)
         frame_kept = (atoms | ~self.frame).all(-1)
-        success = env.effects_hold(ids, atoms) & frame_kept
-        self.t += 1
+        success = env.effects_hold(ids, atoms) & frame_kept & active
+        self.t += active.long()
         terminated = success if cfg.terminate_on_success else torch.zeros_like(success)
-        truncated = (self.t >= cfg.horizon) & ~terminated
+        truncated = (self.t >= cfg.horizon) & ~terminated & active
         r = torch.where(frame_kept, r_psi, torch.zeros_like(r_psi))
         reward = r - 1.0 if cfg.reward_mode is RewardMode.ABSORBING else r
+        reward = torch.where(active, reward, torch.zeros_like(reward))
         final_obs = self.extract(ids)
         obs = final_obs
         done = terminated | truncated
@@ -466,6 +490,7 @@ class SkillEnv:
                 "frame_kept": frame_kept,
                 "ground_op": ids,
                 "instance": self._instance_of[ids],
+                "active": active,
             },
         )
 
@@ -501,16 +526,28 @@ class SkillEnv:
         self.op_ids[idx] = self._entry_ops[rows]
         self.t[idx] = 0
         self.approach_reached[idx] = True
+        need = torch.zeros_like(mask)
         if self.approach is not None:
-            need = torch.zeros_like(mask)
             need[idx] = ~self._entry_approached[rows]
-            if bool(need.any()):
-                reached = self.approach(self.env, self.op_ids, need)
-                self.approach_reached = torch.where(need, reached, self.approach_reached)
-        if self.cfg.verify == "full":  # the atoms op leaves alone, as they are after the approach
-            ids = self.op_ids[idx]
-            atoms = self.env.current_atoms()[idx]
-            self.frame[idx] = atoms & ~self.env.op_tables.add[ids] & ~self.env.op_tables.delete[ids]
+        if bool(need.any()) and self.num_envs == 1:
+            # nothing else to step meanwhile: run it to its end inside the reset
+            reached = self.approach(self.env, self.op_ids, need)
+            self.approach_reached = torch.where(need, reached, self.approach_reached)
+            self.primitive_steps += int(self.approach.stats.steps - self._counted)
+            self._counted = self.approach.stats.steps
+            need[:] = False
+        elif bool(need.any()):  # a per-env phase, stepped by `step` while the others act
+            self.approach.begin(self.env, self.op_ids, need)
+            self.in_primitive |= need
+        self._set_frame(mask & ~need)
+
+    def _set_frame(self, mask: torch.Tensor) -> None:
+        """The atoms op leaves alone, as they are once the primitive has run (verify="full")."""
+        if self.cfg.verify != "full" or not bool(mask.any()):
+            return
+        idx = mask.nonzero()[:, 0]
+        ids = self.op_ids[idx]
+        self.frame[idx] = self.env.op_tables.frame(ids, self.env.current_atoms()[idx])
 
 
 def _gather(tree: Any, rows: torch.Tensor) -> Any:
@@ -589,6 +626,15 @@ class SkillGymEnv(gym.Env):
     @property
     def layout(self) -> ObservationLayout:
         return self.inner.layout
+
+    @property
+    def primitive_steps(self) -> int:
+        """Transition-primitive steps this worker's SkillEnv took (its resets)."""
+        return self.inner.primitive_steps
+
+    def set_pool(self, pool: StartStatePool) -> None:
+        """Reset from `pool` from now on (a curriculum round swaps the failure states)."""
+        self.inner.set_pool(pool)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

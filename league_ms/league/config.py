@@ -41,6 +41,10 @@ class CurriculumConfig:
     failures are still counted): an ablation, or to keep a library bit for bit."""
     full_state: bool = False
     """Skills observe every object instead of EXTRACT(x, op) (the Symb+RL ablation)."""
+    reuse_skill_envs: Literal["auto", "always", "never"] = "auto"
+    """Keep each operator's training env across rounds (swapping its start-state pool) instead
+    of building one per round. "auto": on the GPU (one SkillEnv per operator), not on the CPU,
+    where each kept env holds `workers` processes of ~0.7 GB."""
     rehearse_loaded: bool = True
     """Skills loaded from `init_skills` also pool the start states where they *succeeded*, so
     when one fails and is trained, its (empty) replay buffer fills from its usual starts as well
@@ -57,6 +61,10 @@ class CurriculumConfig:
             )
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.reuse_skill_envs not in ("auto", "always", "never"):
+            raise ValueError(
+                f"reuse_skill_envs must be auto, always or never, got {self.reuse_skill_envs!r}"
+            )
         both = sorted(set(self.frozen) & set(self.scripted))
         if both:
             raise ValueError(f"frozen and scripted both list {both}: a skill is one or the other")

@@ -65,6 +65,14 @@ class CurriculumState:
     metrics_lines: int = 0
     learners: dict[str, SAC] = field(default_factory=dict)
     pools: dict[str, StartStatePool] = field(default_factory=dict)
+    steps: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STEP_KINDS, 0))
+    """Env steps by kind, summed over the envs that ran (see STEP_KINDS)."""
+
+
+STEP_KINDS = ("execution_policy", "execution_primitive", "training_policy", "training_primitive")
+"""How env steps are reported apart: Alg. 2 executions (skills acting / transition primitives
+moving the robot) and skill training in SkillEnvs (policy steps / primitives at resets). The
+budget counts all but `training_primitive` (as it did before primitives were counted apart)."""
 
 
 def _backend(cfg: LeagueConfig) -> str:
@@ -130,6 +138,59 @@ def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
     )
 
 
+class SkillEnvs:
+    """The training env of every lifted operator, kept across rounds where `reuse` (one SkillEnv
+    per operator whose pool is swapped with `set_pool`), else built and closed per call."""
+
+    def __init__(self, cfg: LeagueConfig) -> None:
+        self.cfg = cfg
+        mode = cfg.curriculum.reuse_skill_envs
+        self.reuse = mode == "always" or (mode == "auto" and cfg.sim_backend == "gpu")
+        self._envs: dict[str, Any] = {}
+
+    def _build(self, operator: str, pool: StartStatePool) -> Any:
+        cfg = self.cfg
+        spec = SkillEnvSpec(
+            pool=pool,
+            skill=_skill_env_config(cfg, operator),
+            env_id=cfg.task,
+            env_kwargs={"goal": cfg.goal},
+            sim_backend=_backend(cfg),
+        )
+        if cfg.sim_backend == "gpu":
+            return make_skill_env(spec, cfg.num_envs, seed=cfg.seed)
+        return make_skill_vec_env(spec, cfg.curriculum.workers, cfg.curriculum.asynchronous)
+
+    def get(self, operator: str, pool: StartStatePool) -> Any:
+        if not self.reuse:
+            return self._build(operator, pool)
+        if operator not in self._envs:
+            self._envs[operator] = self._build(operator, pool)
+        else:
+            env = self._envs[operator]
+            if hasattr(env, "set_pool"):
+                env.set_pool(pool)
+            else:  # CPU workers: each holds its SkillEnv
+                env.env.call("set_pool", pool)
+        return self._envs[operator]
+
+    def done(self, operator: str, env: Any) -> None:
+        if not self.reuse:
+            env.close()
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+
+
+def primitive_steps(env: Any) -> int:
+    """Primitive steps a training env has taken so far (summed over its envs / workers)."""
+    if hasattr(env, "primitive_steps"):
+        return int(env.primitive_steps)
+    return int(sum(env.env.get_attr("primitive_steps")))
+
+
 def train_skill(
     cfg: LeagueConfig,
     operator: str,
@@ -137,22 +198,16 @@ def train_skill(
     learner: SAC,
     buffers: OperatorBuffers,
     progress: bool,
-) -> int:
-    """K env steps of SAC on `operator` from `pool`; returns the env steps used."""
-    spec = SkillEnvSpec(
-        pool=pool,
-        skill=_skill_env_config(cfg, operator),
-        env_id=cfg.task,
-        env_kwargs={"goal": cfg.goal},
-        sim_backend=_backend(cfg),
+    envs: SkillEnvs | None = None,
+) -> tuple[int, int]:
+    """K env steps of SAC on `operator` from `pool`; (policy steps, primitive steps) used."""
+    envs = envs or SkillEnvs(
+        replace(cfg, curriculum=replace(cfg.curriculum, reuse_skill_envs="never"))
     )
-    if cfg.sim_backend == "gpu":
-        env = make_skill_env(spec, cfg.num_envs, seed=cfg.seed)
-    else:
-        env = make_skill_vec_env(spec, cfg.curriculum.workers, cfg.curriculum.asynchronous)
+    env = envs.get(operator, pool)
     try:
         buffer = buffers.get(operator, learner.obs_dim, learner.act_dim)
-        before = learner.env_steps
+        before, prim0 = learner.env_steps, primitive_steps(env)
         train_sac(
             env,
             learner.cfg,
@@ -161,9 +216,9 @@ def train_skill(
             agent=learner,
             progress=progress,
         )
-        return learner.env_steps - before
+        return learner.env_steps - before, primitive_steps(env) - prim0
     finally:
-        env.close()
+        envs.done(operator, env)
 
 
 def _round_record(
@@ -190,6 +245,7 @@ def _round_record(
         "skills": skills,
         "failures": {f.operator: sum(g.operator == f.operator for g in failures) for f in failures},
         "trained": trained,
+        "steps_by_kind": dict(state.steps),
         "wall_s": round(state.wall_s, 2),
     }
 
@@ -208,6 +264,7 @@ def save_state(run: RunDir, state: CurriculumState, buffers: OperatorBuffers) ->
         "pools": {op: p.state_dict() for op, p in state.pools.items()},
         "buffers": buffers.state_dict(),
         "torch_rng": torch.get_rng_state(),
+        "steps_by_kind": dict(state.steps),
     }
     save_checkpoint(run.latest_checkpoint, payload, CHECKPOINT_KIND)
 
@@ -227,6 +284,7 @@ def load_state(
         wall_s=float(data["wall_s"]),
         metrics_lines=int(data["metrics_lines"]),
     )
+    state.steps.update({k: int(v) for k, v in data.get("steps_by_kind", {}).items()})
     for op, sd in data["learners"].items():
         obs_dim, act_dim = data["learner_dims"][op]
         learner = SAC(int(obs_dim), int(act_dim), cfg.sac, device)
@@ -264,6 +322,7 @@ def run_curriculum(
     init_learners(env, cfg, state)
     skills = skill_policies(env, cfg, state)
     approaches = make_primitives(cfg.execution, cfg.seed)
+    skill_envs = SkillEnvs(cfg)
     cur = cfg.curriculum
     library = SkillLibrary(cfg.init_skills) if cfg.init_skills else None
     rehearse = {
@@ -289,17 +348,26 @@ def run_curriculum(
             # -- N task executions (Alg. 2), failures into D
             results: list[ExecutionResult] = []
             done = 0
-            while done < cur.episodes_per_round:
+            while done < cur.episodes_per_round:  # exactly N episodes, whatever the batch size
                 n = env.num_envs
+                take = min(n, cur.episodes_per_round - done)
                 seeds = [cfg.seed * 1_000_000 + state.episodes + k for k in range(n)]
                 env.reset(seed=seeds if n > 1 else seeds[0])
+                mask = torch.arange(n, device=env.device) < take
                 res = try_solve_task(
-                    env, skills, cfg.execution, approaches, keep_success_states=bool(rehearse)
+                    env,
+                    skills,
+                    cfg.execution,
+                    approaches,
+                    keep_success_states=bool(rehearse),
+                    mask=mask,
                 )
                 results.append(res)
-                state.episodes += n
+                state.episodes += take
                 state.env_steps += res.env_steps
-                done += n
+                state.steps["execution_policy"] += res.policy_steps
+                state.steps["execution_primitive"] += res.primitive_steps
+                done += take
             failures = [f for res in results for f in res.failures]
             planless = any(res.plan_errors for res in results)
             state.converged_streak = 0 if (failures or planless) else state.converged_streak + 1
@@ -319,9 +387,12 @@ def run_curriculum(
                 )
                 for f in (f for f in failures if f.operator == op):
                     pool.add(f.state, [f.ground_op], approached=False, source=f"round{state.round}")
-                state.env_steps += train_skill(
-                    cfg, op, pool, state.learners[op], buffers, progress=False
+                policy, primitive = train_skill(
+                    cfg, op, pool, state.learners[op], buffers, False, skill_envs
                 )
+                state.env_steps += policy
+                state.steps["training_policy"] += policy
+                state.steps["training_primitive"] += primitive
                 trained.append(op)
             state.wall_s += time.perf_counter() - t0
             record = _round_record(state.round, state, results, trained)
@@ -349,5 +420,6 @@ def run_curriculum(
     finally:
         bar.close()
         approaches.close()
+        skill_envs.close()
         env.close()
     return state

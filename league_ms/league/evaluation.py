@@ -61,19 +61,26 @@ def evaluate_goal(
     cfg: ExecutionConfig,
     on_episode: Any = None,
 ) -> GoalEvaluation:
-    """Run `episodes` episodes of `goal` with seeds seed, seed + 1, ... (batched over num_envs)."""
+    """Run `episodes` episodes of `goal` with seeds seed, seed + 1, ... (batched over num_envs;
+    a last partial batch runs only the envs it needs, so E episodes mean the same at any N)."""
+    import torch
+
+    from league_ms.league.execution import make_primitives
+
     base: LeagueTaskEnv = env.unwrapped
     previous = base.goal_name
     base.set_goal(goal)
     out = GoalEvaluation(goal, [], [])
+    primitives = make_primitives(cfg)
     try:
         done = 0
         while done < episodes:
             n = base.num_envs
             seeds = [seed + done + k for k in range(n)]
             env.reset(seed=seeds if n > 1 else seeds[0])
-            result = try_solve_task(env, skills, cfg)
             take = min(n, episodes - done)
+            mask = torch.arange(n, device=base.device) < take
+            result = try_solve_task(env, skills, cfg, primitives, mask=mask)
             out.progress += result.progress[:take].float().cpu().tolist()
             out.success += result.success[:take].cpu().tolist()
             out.attempts += [a for a in result.attempts if a.env_idx < take]
@@ -82,5 +89,6 @@ def evaluate_goal(
             if on_episode is not None:
                 on_episode(done, result)
     finally:
+        primitives.close()
         base.set_goal(previous)
     return out

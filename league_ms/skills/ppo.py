@@ -358,6 +358,12 @@ def train_ppo(
                 agent.obs_rms.update(obs)
             action, logp = agent.sample(obs)
             next_obs, reward, terminated, truncated, info = env.step(agent.to_env(action))
+            if "active" in info and not bool(info["active"].all()):
+                raise TrainingError(
+                    "train_ppo: some envs were inside a transition primitive (info['active']); "
+                    "PPO's fixed-length rollouts need start states approached beforehand "
+                    "(league_ms.envs.start_pool.approach_start_states) or a SkillEnv without one"
+                )
             done = terminated | truncated
             buf_obs[t], buf_act[t], buf_logp[t] = obs, action, logp
             buf_rew[t], buf_next[t] = reward.to(dev), info["final_obs"].to(dev)

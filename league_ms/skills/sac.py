@@ -80,6 +80,12 @@ class SACConfig:
     """Vector-env steps between bursts of gradient updates."""
     updates_per_step: float = 1.0
     """Gradient updates per collected transition (update-to-data ratio), counted over all envs."""
+    max_updates_per_step: int = 0
+    """Cap on the gradient updates after one vector-env step (0: no cap). With many envs the
+    ratio owes updates_per_step x N updates per step (512 at N = 1024), which would serialise
+    the GPU; above the cap the owed updates are done as `max_updates_per_step` updates on
+    proportionally larger minibatches (same samples per transition, fewer, larger steps).
+    `TrainResult.utd` reports the ratio achieved, in minibatch-of-`batch_size` units."""
     seed: int = 0
     """Seeds network init, the action noise and the env reset."""
 
@@ -304,6 +310,7 @@ def train_sac(
             save_loop_checkpoint(checkpoint_path, CHECKPOINT_KIND, payload, env)
 
     t0, steps0, updates0 = time.perf_counter(), agent.env_steps, agent.num_updates
+    sample_updates = 0.0
     curve: list[TrainProgress] = []
     losses: dict[str, torch.Tensor] = {}
     next_log = agent.env_steps + log_every
@@ -317,13 +324,24 @@ def train_sac(
         else:
             action = agent.policy_action(obs)
         next_obs, reward, terminated, truncated, info = env.step(agent.to_env(action))
-        # store the true s_{t+1}: final_obs differs from next_obs where the env auto-reset
-        tag = info.get("instance", instance)
-        buffer.add(obs, action, reward, info["final_obs"], terminated.float(), tag)
-        episodes.step(reward, terminated | truncated, info["success"])
+        # store the true s_{t+1}: final_obs differs from next_obs where the env auto-reset;
+        # envs inside a transition primitive (info["active"] False) took no policy step
+        tag = torch.as_tensor(info.get("instance", instance), device=buffer.device).expand(n)
+        active = info.get("active")
+        if active is None:
+            buffer.add(obs, action, reward, info["final_obs"], terminated.float(), tag)
+            taken = n
+        else:
+            m = active.to(buffer.device)
+            buffer.add(
+                obs[m], action[m], reward[m], info["final_obs"][m], terminated[m].float(), tag[m]
+            )
+            taken = int(m.sum())
+        done = terminated | truncated
+        episodes.step(reward, done if active is None else done & active, info["success"])
         obs = next_obs
-        agent.env_steps += n
-        bar.update(n)
+        agent.env_steps += taken
+        bar.update(taken)
 
         # ALGO LOGIC: gradient updates at the configured update-to-data ratio
         # (counted on the learner's global step, so a resumed run keeps the same schedule).
@@ -336,10 +354,16 @@ def train_sac(
             and len(buffer) >= min(cfg.learning_starts, buffer.capacity)
             and (agent.env_steps // n) % cfg.train_freq == 0
         ):
-            owed += cfg.updates_per_step * n * cfg.train_freq
-            while owed >= 1.0:
-                losses = agent.update(buffer.sample(cfg.batch_size, agent.device))
-                owed -= 1.0
+            owed += cfg.updates_per_step * taken * cfg.train_freq
+            whole = int(owed)
+            owed -= whole
+            bursts, size = whole, cfg.batch_size
+            if cfg.max_updates_per_step and whole > cfg.max_updates_per_step:
+                bursts = cfg.max_updates_per_step
+                size = cfg.batch_size * whole // bursts
+            for _ in range(bursts):
+                losses = agent.update(buffer.sample(size, agent.device))
+            sample_updates += bursts * size / cfg.batch_size
 
         if agent.env_steps >= next_log or agent.env_steps >= target_steps:
             next_log = agent.env_steps + log_every
@@ -355,7 +379,8 @@ def train_sac(
     bar.close()
     checkpoint()
     final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, losses)
-    return TrainResult(final, curve, stopped, learner=agent, buffer=buffer)
+    utd = sample_updates / max(agent.env_steps - steps0, 1)
+    return TrainResult(final, curve, stopped, learner=agent, buffer=buffer, utd=utd)
 
 
 def _progress(

@@ -58,6 +58,9 @@ class TrainResult:
     """The SAC / PPO learner that was trained (the one passed in, or the one created)."""
     buffer: Any = None
     """SAC's replay buffer (the one passed in, or the one created); None for PPO."""
+    utd: float | None = None
+    """SAC: gradient updates per policy transition achieved, in minibatches of `batch_size`
+    (a capped update of a k-times larger minibatch counts k); None for PPO."""
 
 
 # Called after each report; returning True stops training (e.g. a success threshold was hit).
