@@ -15,7 +15,9 @@ grounding, search), and optionally by a peer command given on the command line, 
 holding copies of the two files (where a peer writes its plan file). Every plan either writes
 is replayed by the independent validator (`league_ms.symbolic.validate`). The table gives per
 domain the coverage (valid plans), the median wall time of each planner and the median of the
-per-task time ratios on the tasks both solve, plus league_ms's grounding time and plan lengths.
+per-task time ratios on the tasks both solve, plus league_ms's grounding time and the summed
+plan lengths of both on the tasks both solve (of league_ms on those it solves, without a peer).
+A planner stopped by its time limit counts as 'timeout'.
 """
 
 from __future__ import annotations
@@ -227,6 +229,7 @@ TASK_COLUMNS: dict[str, str] = {
 """Per-task row keys and their table headers."""
 
 _STATS = re.compile(r"ground operators (\d+), grounding ([0-9.]+) ms")
+_LIMIT = re.compile(r"no plan: (time|memory) limit of")
 
 
 def ipc_tasks(folder: str | Path, domains: tuple[str, ...] = (), n: int = 5):
@@ -267,17 +270,17 @@ def _validate(dfile: Path, tfile: Path, plan_text: str, where: str) -> tuple[boo
     return check.valid, len(steps)
 
 
-def _run(cmd: list[str], cwd: str | None, timeout: float) -> tuple[str, float, str]:
-    """(status, wall seconds, stdout): status 'done', 'failed' or 'timeout'."""
+def _run(cmd: list[str], cwd: str | None, timeout: float) -> tuple[str, float, str, str]:
+    """(status, wall seconds, stdout, stderr): status 'done', 'failed' or 'timeout'."""
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return "timeout", time.perf_counter() - t0, ""
+        return "timeout", time.perf_counter() - t0, "", ""
     except OSError as e:
-        return "failed", time.perf_counter() - t0, str(e)
+        return "failed", time.perf_counter() - t0, "", str(e)
     wall = time.perf_counter() - t0
-    return ("done" if proc.returncode == 0 else "failed"), wall, proc.stdout
+    return ("done" if proc.returncode == 0 else "failed"), wall, proc.stdout, proc.stderr
 
 
 def _ours(cfg: BenchPlanConfig, dfile: Path, tfile: Path, scratch: Path) -> dict:
@@ -285,7 +288,9 @@ def _ours(cfg: BenchPlanConfig, dfile: Path, tfile: Path, scratch: Path) -> dict
     cmd = [sys.executable, "-m", "league_ms.cli", "plan", str(dfile), str(tfile)]
     cmd += ["--search", cfg.search, "--heuristic", cfg.heuristic, "--no-validate"]
     cmd += ["--time-limit", str(cfg.ipc_time_limit), "--plan-out", str(plan_file)]
-    status, wall, out = _run(cmd, None, cfg.ipc_time_limit + 10)
+    status, wall, out, err = _run(cmd, None, cfg.ipc_time_limit + 10)
+    if status == "failed" and _LIMIT.search(err):
+        status = "timeout"  # its own --time-limit (or memory limit) stopped it
     row: dict = {"status": status, "wall_s": wall, "length": None}
     row |= {"grounding_ms": None, "ground_ops": None}
     m = _STATS.search(out)
@@ -310,7 +315,7 @@ def _peer(cfg: BenchPlanConfig, dfile: Path, tfile: Path, scratch: Path) -> dict
     if not any("{domain}" in w or "{problem}" in w for w in words):
         words += ["{domain}", "{problem}"]
     cmd = [w.replace("{domain}", str(d)).replace("{problem}", str(t)) for w in words]
-    status, wall, _ = _run(cmd, str(scratch), cfg.ipc_time_limit)
+    status, wall, _, _ = _run(cmd, str(scratch), cfg.ipc_time_limit)
     row: dict = {"peer_status": status, "peer_wall_s": wall, "peer_length": None}
     if status != "done":
         return row
@@ -332,6 +337,10 @@ def _median(values: list[float]) -> float | None:
     return statistics.median(values) if values else None
 
 
+def _sum(values: list[int]) -> int | None:
+    return sum(values) if values else None
+
+
 def _domain_row(name: str, rows: list[dict], with_peer: bool) -> dict:
     ok = [r for r in rows if r["status"] == "ok"]
     both = [r for r in ok if r.get("peer_status") == "ok"]
@@ -348,8 +357,8 @@ def _domain_row(name: str, rows: list[dict], with_peer: bool) -> dict:
         ),
         "ratio": _median([r["wall_s"] / r["peer_wall_s"] for r in both]) if with_peer else None,
         "grounding_ms": _median([r["grounding_ms"] for r in ok if r["grounding_ms"] is not None]),
-        "length": sum(r["length"] for r in (both if with_peer else ok)) if ok else None,
-        "peer_length": sum(r["peer_length"] for r in both) if with_peer and both else None,
+        "length": _sum([r["length"] for r in (both if with_peer else ok)]),
+        "peer_length": _sum([r["peer_length"] for r in both]) if with_peer else None,
     }
     return out
 

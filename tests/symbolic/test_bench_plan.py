@@ -129,5 +129,7 @@ def test_ipc_peer_plans_are_validated_and_failures_counted(tmp_path: Path):
     assert rows[0]["peer_status"] == "no plan file"
     rows = main(BenchPlanConfig(ipc=str(SUITE), ipc_domains=("links",), ipc_tasks=1))
     assert rows[0]["status"] == "ok" and rows[0]["peer_status"] is None
+    rows = main(BenchPlanConfig(ipc=str(SUITE), ipc_domains=("blowup",), ipc_time_limit=0.5))
+    assert rows[0]["status"] == "timeout" and rows[0]["length"] is None
     with pytest.raises(ValueError, match="ipc_tasks must be >= 1"):
         main(BenchPlanConfig(ipc=str(SUITE), ipc_tasks=0))
