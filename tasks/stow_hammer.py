@@ -136,6 +136,14 @@ def cabinet_poses(cfg: StowHammerConfig) -> dict[str, sapien.Pose]:
     }
 
 
+def build_xy(cfg: StowHammerConfig, k: int) -> list[float]:
+    """Where graspable k is built (before the first reset places it): inside the reset box,
+    clear of both cabinets. Overlapping build poses make the GPU solver push bodies apart at
+    the first step, in every env at once."""
+    lo, hi = cfg.hammer_xy_low, cfg.hammer_xy_high
+    return [0.5 * (lo[0] + hi[0]), lo[1] + (0.25 + 0.5 * k) * (hi[1] - lo[1])]
+
+
 def _yaw_q(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
@@ -158,7 +166,7 @@ class StowHammerEnv(ArticulatedTaskEnv):
                 name,
                 cfg.hammer,
                 (cfg.colors[name], cfg.colors["head"]),
-                sapien.Pose(p=[-0.2, -0.1 + 0.2 * k, cfg.hammer.spec.rest_height]),
+                sapien.Pose(p=[*build_xy(cfg, k), cfg.hammer.spec.rest_height]),
             )
             specs[name] = cfg.hammer.spec
         return actors, specs

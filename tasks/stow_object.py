@@ -22,7 +22,7 @@ from mani_skill.utils.structs import Actor
 
 from league_ms.envs.articulated import GraspableSpec
 from league_ms.envs.building import build_box_actor
-from tasks.stow_hammer import StowHammerConfig, StowHammerEnv
+from tasks.stow_hammer import StowHammerConfig, StowHammerEnv, build_xy
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stow_object"
 
@@ -61,7 +61,7 @@ class StowObjectEnv(StowHammerEnv):
                 name,
                 list(half),
                 cfg.item_colors[name],
-                sapien.Pose(p=[-0.2, -0.1 + 0.2 * k, half[2]]),
+                sapien.Pose(p=[*build_xy(cfg, k), half[2]]),
             )
             specs[name] = GraspableSpec(half, rest_height=half[2])
         return actors, specs

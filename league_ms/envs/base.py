@@ -126,6 +126,31 @@ class LeagueTaskEnv(SymbolicTaskMixin, BaseEnv):
                 self.num_envs
             )
 
+    def reset(self, *, seed: Any = None, options: dict | None = None) -> Any:
+        """ManiSkill's reset; a partial one (`options["env_idx"]`) keeps the controller targets
+        of the other envs, which ManiSkill 3.0.1 resets in every env (its controllers reset
+        after the reset mask is set back to all envs): a gripper squeezing a cube would get
+        its measured (stalled) opening as target and let go, an integrating arm target would
+        jump to the TCP."""
+        idx = (options or {}).get("env_idx")
+        if idx is None or not hasattr(self, "agent") or self.agent is None:
+            return super().reset(seed=seed, options=options)
+        keep = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        keep[torch.as_tensor(idx, device=self.device)] = False
+        arm = control.arm_target_pose(self.agent)
+        arm_raw = arm.raw_pose.clone() if arm is not None else None
+        grip = control.gripper_target_qpos(self.agent)
+        grip = grip.clone() if grip is not None else None
+        out = super().reset(seed=seed, options=options)
+        if bool(keep.any()):
+            if arm_raw is not None:
+                raw = control.arm_target_pose(self.agent).raw_pose.clone()
+                raw[keep] = arm_raw[keep]
+                self.agent.controller.controllers["arm"]._target_pose = Pose.create(raw)
+            if grip is not None:
+                control.restore_gripper_target(self.agent, grip[keep], keep.nonzero()[:, 0])
+        return out
+
     def _setup_device_tables(self) -> None:
         """The symbolic tables (SymbolicTaskMixin) and the robot base transform, on self.device."""
         self._setup_symbolic_tables()

@@ -292,3 +292,27 @@ def test_batched_gpu_envs_solve_the_training_goal() -> None:
         torch.testing.assert_close(u.extensions()[[1, 3]], ext, atol=1e-5, rtol=0)
     finally:
         e.close()
+
+
+def test_graspables_are_built_clear_of_both_cabinets() -> None:
+    """Build poses (before the first reset places the objects) must not overlap other bodies:
+    on the GPU the solver would push them apart in every env at the first step."""
+    import math
+
+    from tasks.stow_hammer import StowHammerConfig, build_xy, cabinet_poses
+
+    cfg = StowHammerConfig()
+    g = cfg.cabinet
+    half_len = cfg.hammer.handle_half[0] + 2 * cfg.hammer.head_half[0]
+    for k in (0, 1):
+        x, y = build_xy(cfg, k)
+        assert cfg.hammer_xy_low[0] <= x <= cfg.hammer_xy_high[0]
+        assert cfg.hammer_xy_low[1] <= y <= cfg.hammer_xy_high[1]
+        for name, pose in cabinet_poses(cfg).items():
+            yaw = 2 * math.atan2(pose.q[3], pose.q[0])
+            # the carcass footprint plus a fully open drawer, in world axes
+            ex = abs(math.cos(yaw)) * (g.half_depth + g.travel) + abs(math.sin(yaw)) * g.half_width
+            ey = abs(math.sin(yaw)) * (g.half_depth + g.travel) + abs(math.cos(yaw)) * g.half_width
+            gap_x = abs(x - pose.p[0]) - ex - half_len
+            gap_y = abs(y - pose.p[1]) - ey - cfg.hammer.head_half[1]
+            assert max(gap_x, gap_y) > 0.0, (k, name, gap_x, gap_y)
