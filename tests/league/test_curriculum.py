@@ -170,3 +170,43 @@ def test_a_loaded_skill_rehearses_the_starts_where_it_succeeds(tmp_path) -> None
     run_off = RunDir.create(tmp_path / "off", TINY.task, "league", 0, dump_config(off))
     state_off = run_curriculum(off, run_off, progress=False)
     assert all(e.source != "rehearse" for p in state_off.pools.values() for e in p.entries)
+
+
+def test_training_envs_can_be_kept_across_rounds(tmp_path, monkeypatch) -> None:
+    """reuse_skill_envs="always": one training env per operator for the whole run, its pool
+    swapped each round (the GPU default); the steps are reported by kind either way."""
+    from league_ms.league import curriculum
+
+    builds: list[str] = []
+    real_build = curriculum.SkillEnvs._build
+
+    def counting_build(self, operator, pool):
+        builds.append(operator)
+        return real_build(self, operator, pool)
+
+    monkeypatch.setattr(curriculum.SkillEnvs, "_build", counting_build)
+    cfg = replace(
+        TINY,
+        curriculum=replace(TINY.curriculum, max_rounds=2, reuse_skill_envs="always"),
+        eval=EvalConfig(every_rounds=0),
+    )
+    run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(cfg))
+    state = run_curriculum(cfg, run, progress=False)
+    rounds = run.metrics()
+    assert [r["trained"] for r in rounds] == [["Pick"], ["Pick"]]
+    assert builds == ["Pick"]  # built once, reused in round 2 with the grown pool
+    steps = rounds[-1]["steps_by_kind"]
+    assert steps["training_policy"] == 2 * TINY.curriculum.train_steps
+    assert (
+        steps["execution_policy"] + steps["execution_primitive"] + steps["training_policy"]
+        == state.env_steps
+    )
+    assert len(state.pools["Pick"]) == 2
+
+
+def test_the_gpu_config_loads_with_scaled_settings() -> None:
+    cfg = load_config("configs/gpu/stack_at_target.yaml", LeagueConfig)
+    assert (cfg.sim_backend, cfg.num_envs, cfg.execution.approach) == ("gpu", 256, "scripted")
+    assert cfg.curriculum.episodes_per_round == cfg.num_envs
+    assert cfg.curriculum.train_steps % cfg.num_envs == 0
+    assert cfg.sac.max_updates_per_step > 0
