@@ -132,7 +132,11 @@ class SearchTask:
             init, goal, neg_goal = g.init, g.goal, g.negative_goal
             num_grounded = len(g.instances)
         else:
-            grounded = ground(task.objects, operators)
+            grounded = [  # an operator requiring an atom both true and false never applies
+                op
+                for op in ground(task.objects, operators)
+                if not op.preconditions & op.negative_preconditions
+            ]
             ops = tuple(grounded)
             pres = [op.preconditions for op in grounded]
             negs = [op.negative_preconditions for op in grounded]
@@ -266,12 +270,12 @@ def _relevant(g: Grounding) -> list[int]:
 
     Dropping the others from any plan leaves a valid, no longer plan: they add no atom anyone
     reads positively, and delete no atom anyone needs false. Operators that change nothing
-    (`_no_op`) are dropped as well.
+    (`_no_op`) or can never apply (an atom both required and forbidden) are dropped as well.
     """
     achievers: dict[Fact, list[int]] = {}
     deleters: dict[Fact, list[int]] = {}
     for i in range(len(g.instances)):
-        if _no_op(g.pre[i], g.add[i], g.dele[i]):
+        if _no_op(g.pre[i], g.add[i], g.dele[i]) or set(g.pre[i]) & set(g.neg[i]):
             continue
         for a in g.add[i]:
             achievers.setdefault(a, []).append(i)
@@ -355,8 +359,7 @@ def astar_search(
     limits = Limits(node_limit, time_limit, memory_limit, start)
     h = heuristic(task)
     init, goal, ngoal = task.init, task.goal, task.negative_goal
-    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
-    num_ops = range(len(pre))
+    ops = _successor_table(task)
     h0 = _initial_h(h, task)
     best_g: dict[int, int] = {init: 0}
     h_cache: dict[int, float] = {init: h0}
@@ -373,11 +376,10 @@ def astar_search(
         limits.check(expanded, generated)
         expanded += 1
         ng = g + 1
-        for i in num_ops:
-            p = pre[i]
-            if s & p != p or s & neg[i]:
+        for i, p, m, k, a in ops:
+            if s & m != p:  # all of PRE and none of the negative preconditions
                 continue
-            t = (s & keep[i]) | add[i]
+            t = (s & k) | a
             generated += 1
             if ng >= best_g.get(t, INF):
                 continue
@@ -411,8 +413,7 @@ def gbfs_search(
     limits = Limits(node_limit, time_limit, memory_limit, start)
     h = heuristic(task)
     init, goal, ngoal = task.init, task.goal, task.negative_goal
-    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
-    num_ops = range(len(pre))
+    ops = _successor_table(task)
     if init & goal == goal and not init & ngoal:
         return _result(task, [], 0, 0, start)
     h0 = _initial_h(h, task)
@@ -425,11 +426,10 @@ def gbfs_search(
         _, _, s = heapq.heappop(heap)
         limits.check(expanded, generated)
         expanded += 1
-        for i in num_ops:
-            p = pre[i]
-            if s & p != p or s & neg[i]:
+        for i, p, m, k, a in ops:
+            if s & m != p:  # all of PRE and none of the negative preconditions
                 continue
-            t = (s & keep[i]) | add[i]
+            t = (s & k) | a
             generated += 1
             if t in seen:
                 continue
@@ -456,8 +456,7 @@ def breadth_first_search(
     start = time.perf_counter()
     limits = Limits(node_limit, time_limit, memory_limit, start)
     init, goal, ngoal = task.init, task.goal, task.negative_goal
-    pre, add, keep, neg = task.pre, task.add, task.keep, _neg_masks(task)
-    num_ops = range(len(pre))
+    ops = _successor_table(task)
     if init & goal == goal and not init & ngoal:
         return _result(task, [], 0, 0, start)
     parent: dict[int, tuple[int, int]] = {}
@@ -468,11 +467,10 @@ def breadth_first_search(
         s = queue.popleft()
         limits.check(expanded, generated)
         expanded += 1
-        for i in num_ops:
-            p = pre[i]
-            if s & p != p or s & neg[i]:
+        for i, p, m, k, a in ops:
+            if s & m != p:  # all of PRE and none of the negative preconditions
                 continue
-            t = (s & keep[i]) | add[i]
+            t = (s & k) | a
             generated += 1
             if t in seen:
                 continue
@@ -484,8 +482,15 @@ def breadth_first_search(
     raise _exhausted(expanded, generated)
 
 
-def _neg_masks(task: SearchTask) -> tuple[int, ...]:
-    return task.neg or (0,) * len(task.pre)
+def _successor_table(task: SearchTask) -> tuple[tuple[int, int, int, int, int], ...]:
+    """Per operator (index, pre, pre | neg, keep, add): it applies in s iff s & (pre | neg) ==
+    pre, one test whatever the negative preconditions (pre and neg never overlap: such operators
+    are left out when the task is built)."""
+    neg = task.neg or (0,) * len(task.pre)
+    return tuple(
+        (i, p, p | n, k, a)
+        for i, (p, n, k, a) in enumerate(zip(task.pre, neg, task.keep, task.add, strict=True))
+    )
 
 
 SearchFunction = Callable[..., SearchResult]
