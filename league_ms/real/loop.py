@@ -8,6 +8,7 @@
         run plan[0] in the simulator (approach + skill), recording the joint trajectory
         skill failed in sim?             -> stop, nothing is sent
         check the trajectory (joint / velocity / workspace limits, start = robot joints)
+        robot.check(trajectory): what the robot will stream, with accelerations and jerks
         write it (JSON + CSV) and an annotated image; robot.execute(trajectory) open-loop
 
 The next iteration's perception then shows whether the real outcome matched the simulated one
@@ -302,6 +303,10 @@ class RealLoop:
             require_within_limits(
                 traj, cfg.limits, self.robot.state().q, cfg.start_tolerance, where=str(op)
             )
+            # what the robot will stream (its first sample replaced by the measured joints, or
+            # its controller-rate spline) is checked too, before a file is written; `execute`
+            # checks it once more itself
+            self.robot.check(traj)
         except RealError as e:
             self._write_image(rec, image, estimate, [*status, f"REFUSED: {e}"])
             raise

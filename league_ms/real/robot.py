@@ -4,7 +4,12 @@ Franka Emika Panda through pylibfranka.
 `RobotInterface` is all the loop needs: the arm's joint positions and gripper state (to sync the
 simulator before a skill) and `execute(trajectory)` (to run the skill's recorded joint
 trajectory open-loop). Every implementation refuses a trajectory that does not start where the
-arm is, so a stale trajectory can never yank the arm across the workspace.
+arm is, so a stale trajectory can never yank the arm across the workspace, and `execute` itself
+checks what the implementation will *stream* (`check(trajectory)`, also callable beforehand):
+the samples after the first one is replaced by the measured joints, or the spline sampled at the
+controller rate, against position, velocity, acceleration and jerk limits and the gripper
+range (`ROBOT_LIMITS` unless configured). A trajectory that passes `check_trajectory` can still
+be refused here: a clamped spline through samples at 0.9x the velocity limit peaks at 1.23x.
 
 - `SimRobot`: a second ManiSkill env acts as the real robot (tests, `--source sim`). It tracks
   the trajectory with joint position + velocity targets (`pd_joint_pos_vel`): the velocity
@@ -21,17 +26,31 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from league_ms.real.errors import MissingDependencyError, RobotError
-from league_ms.real.trajectory import F64, JointTrajectory
+from league_ms.real.errors import MissingDependencyError, RobotError, TrajectoryLimitError
+from league_ms.real.trajectory import (
+    F64,
+    GRIPPER_MAX_WIDTH,
+    JointTrajectory,
+    LimitKind,
+    TrajectoryLimits,
+    check_trajectory,
+)
 
-GRIPPER_MAX_WIDTH = 0.08
-"""Franka Hand / ManiSkill Panda fully open finger distance (m)."""
+ROBOT_LIMITS = TrajectoryLimits(acceleration_scale=1.0, jerk_scale=1.0)
+"""What a robot interface checks its streamed samples against by default: the Panda datasheet's
+position, velocity, acceleration and jerk limits (libfranka aborts a motion mid-way beyond them),
+the gripper range and the TCP box."""
+
+WORKSPACE_STRIDE = 10
+"""A 1 kHz stream's TCP box check uses every 10th sample (100 Hz) and the last: forward
+kinematics per millisecond would cost more than the motion, and 10 ms of a motion inside the
+velocity limits moves the TCP by millimetres."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +102,11 @@ class RobotInterface(Protocol):
 
     def state(self) -> RobotState: ...
 
+    def check(self, trajectory: JointTrajectory) -> None:
+        """Raise (RobotError, TrajectoryLimitError) unless `execute(trajectory)` would stream
+        only samples within the robot's limits; nothing moves."""
+        ...
+
     def execute(self, trajectory: JointTrajectory) -> ExecutionReport: ...
 
     def close(self) -> None: ...
@@ -99,6 +123,56 @@ def check_start(robot: str, trajectory: JointTrajectory, q: ArrayLike, tolerance
         )
 
 
+def check_stream(
+    robot: str, stream: JointTrajectory, limits: TrajectoryLimits, what: str = "streamed samples"
+) -> None:
+    """Raise `TrajectoryLimitError` (naming the robot, joint and time) unless the samples a robot
+    is about to send respect `limits`.
+
+    The arm is at rest before the first sample and after the last (it was measured standing and
+    is left holding the end), so the stream is checked with one resting sample on each side: a
+    trajectory that starts at full speed is the acceleration step it is. A dense stream's
+    workspace box is checked at `WORKSPACE_STRIDE` (its joint limits at every sample).
+    """
+    stream = _at_rest(stream)
+    dense = len(stream) > 4 * WORKSPACE_STRIDE and limits.check_workspace
+    violations = list(check_trajectory(stream, replace(limits, check_workspace=not dense)))
+    if dense:
+        keep = np.unique(np.r_[np.arange(0, len(stream), WORKSPACE_STRIDE), len(stream) - 1])
+        coarse = JointTrajectory(
+            stream.t[keep], stream.q[keep], stream.gripper_width[keep], stream.joint_names
+        )
+        violations += [
+            v
+            for v in check_trajectory(coarse, limits)
+            if v.kind is LimitKind.WORKSPACE  # the joint limits were checked densely above
+        ]
+    if violations:
+        raise TrajectoryLimitError(violations, f"{robot}: {what}")
+
+
+def _at_rest(stream: JointTrajectory) -> JointTrajectory:
+    """`stream` with its first and last samples repeated one period before and after."""
+    if len(stream) < 2:
+        return stream
+    t = stream.t
+    return JointTrajectory(
+        np.r_[t[0] - (t[1] - t[0]), t, t[-1] + (t[-1] - t[-2])],
+        np.vstack([stream.q[:1], stream.q, stream.q[-1:]]),
+        np.r_[stream.gripper_width[0], stream.gripper_width, stream.gripper_width[-1]],
+        stream.joint_names,
+    )
+
+
+def substitute_start(trajectory: JointTrajectory, q: ArrayLike) -> JointTrajectory:
+    """The trajectory as a robot sends it: its first sample replaced by the measured joints."""
+    qs = np.array(trajectory.q)
+    qs[0] = np.asarray(q, dtype=np.float64).reshape(-1)
+    return JointTrajectory(
+        trajectory.t, qs, trajectory.gripper_width, trajectory.joint_names, trajectory.meta
+    )
+
+
 # ------------------------------------------------------------------------------- simulator
 @dataclass(frozen=True)
 class SimRobotConfig:
@@ -110,6 +184,8 @@ class SimRobotConfig:
     """Largest allowed distance (rad, any joint) between the trajectory start and the arm."""
     velocity_feedforward: bool = True
     """Send finite-difference joint velocities with the position targets (less PD lag)."""
+    limits: TrajectoryLimits = ROBOT_LIMITS
+    """What the position targets it sends (one per control step) must respect."""
 
 
 class SimRobot:
@@ -162,17 +238,35 @@ class SimRobot:
         low, high = float(ctrl.config.lower), float(ctrl.config.upper)
         return float(np.clip(2.0 * (width / 2.0 - low) / (high - low) - 1.0, -1.0, 1.0))
 
+    def _times(self, trajectory: JointTrajectory) -> tuple[float, F64]:
+        dt = float(self.env.control_timestep)
+        n = max(1, int(np.ceil(trajectory.duration / dt - 1e-9)))
+        return dt, trajectory.t[0] + np.minimum(np.arange(1, n + 1) * dt, trajectory.duration)
+
+    def stream(self, trajectory: JointTrajectory) -> JointTrajectory:
+        """The targets `execute` sends, one per control step, from the arm's joints now."""
+        from league_ms.real.recording import arm_qpos
+
+        dt, times = self._times(trajectory)
+        q = np.stack([arm_qpos(self.env), *(trajectory.position(t) for t in times)])
+        g = [trajectory.gripper_width[0], *(trajectory.gripper_at(t) for t in times)]
+        return JointTrajectory(np.arange(len(q)) * dt, q, g, trajectory.joint_names)
+
+    def check(self, trajectory: JointTrajectory) -> None:
+        from league_ms.real.recording import arm_qpos
+
+        check_start(self.name, trajectory, arm_qpos(self.env), self.config.start_tolerance)
+        check_stream(self.name, self.stream(trajectory), self.config.limits, "position targets")
+
     def execute(self, trajectory: JointTrajectory) -> ExecutionReport:
         import torch
 
         from league_ms.real.recording import arm_qpos
 
         cfg = self.config
-        q_now = arm_qpos(self.env)
-        check_start(self.name, trajectory, q_now, cfg.start_tolerance)
-        dt = float(self.env.control_timestep)
-        n = max(1, int(np.ceil(trajectory.duration / dt - 1e-9)))
-        times = trajectory.t[0] + np.minimum(np.arange(1, n + 1) * dt, trajectory.duration)
+        self.check(trajectory)
+        dt, times = self._times(trajectory)
+        n = len(times)
         prev = trajectory.start
         worst = 0.0
         events, last_cmd = 0, self._command
@@ -211,18 +305,25 @@ class RecordingRobot:
         q: ArrayLike,
         gripper_width: float = GRIPPER_MAX_WIDTH,
         start_tolerance: float = 0.05,
+        limits: TrajectoryLimits = ROBOT_LIMITS,
     ) -> None:
         self._q = np.asarray(q, dtype=np.float64).reshape(7).copy()
         self._width = float(gripper_width)
         self._command = float(gripper_width)
         self.start_tolerance = start_tolerance
+        self.limits = limits
+        """A dry run refuses what the robot it stands for would (its samples, from its joints)."""
         self.trajectories: list[JointTrajectory] = []
 
     def state(self) -> RobotState:
         return RobotState(self._q, self._width, self._command)
 
-    def execute(self, trajectory: JointTrajectory) -> ExecutionReport:
+    def check(self, trajectory: JointTrajectory) -> None:
         check_start(self.name, trajectory, self._q, self.start_tolerance)
+        check_stream(self.name, substitute_start(trajectory, self._q), self.limits)
+
+    def execute(self, trajectory: JointTrajectory) -> ExecutionReport:
+        self.check(trajectory)
         self.trajectories.append(trajectory)
         self._q = trajectory.end.copy()
         self._command = float(trajectory.gripper_width[-1])
@@ -269,6 +370,10 @@ class FrankaConfig:
     """Cartesian collision reflex thresholds (N, Nm)."""
     use_gripper: bool = True
     """Connect to the Franka Hand."""
+    limits: TrajectoryLimits = ROBOT_LIMITS
+    """What the 1 kHz joint position commands (the spline of each segment) must respect."""
+    control_period: float = 0.001
+    """The controller rate the spline is checked at (s; libfranka's 1 kHz loop)."""
 
 
 @dataclass(frozen=True)
@@ -320,13 +425,58 @@ class FrankaRobot:
         q = np.asarray(self.robot.read_once().q, dtype=np.float64)
         return RobotState(q, self._width(), self._command)
 
-    def execute(self, trajectory: JointTrajectory) -> ExecutionReport:
+    def segment_stream(
+        self, trajectory: JointTrajectory, start: int, stop: int, q0: ArrayLike
+    ) -> tuple[Any, JointTrajectory]:
+        """Samples start..stop as `_stream` sends them: a clamped C2 spline whose first knot is
+        the measured joints `q0`, and that spline sampled at the controller rate (the commands)."""
+        from scipy.interpolate import CubicSpline
+
+        t = trajectory.t[start : stop + 1] - trajectory.t[start]
+        q = np.array(trajectory.q[start : stop + 1])
+        q[0] = np.asarray(q0, dtype=np.float64).reshape(-1)  # continue exactly from the arm
+        spline = CubicSpline(t, q, bc_type="clamped")
+        dt = self.config.control_period
+        n = int(np.ceil(t[-1] / dt - 1e-9))
+        times = np.minimum(np.arange(n + 1) * dt, t[-1])
+        # the gripper does not move inside a segment (split_at_gripper_events): its command is
+        # the one in force over the segment
+        g = np.full(n + 1, trajectory.gripper_width[stop])
+        return spline, JointTrajectory(np.arange(n + 1) * dt, spline(times), g)
+
+    def _segments(self, trajectory: JointTrajectory) -> list[_Segment]:
+        return split_at_gripper_events(trajectory, self.config.gripper_event_threshold)
+
+    def check(self, trajectory: JointTrajectory) -> None:
+        """Every segment's 1 kHz commands before the arm moves: the first from the measured
+        joints, the later ones from the planned sample they start at (`_stream` re-checks each
+        from the joints measured when it starts). Gripper commands within range."""
         cfg = self.config
-        check_start(self.name, trajectory, self.state().q, cfg.start_tolerance)
-        worst, events = 0.0, 0
-        for seg in split_at_gripper_events(trajectory, cfg.gripper_event_threshold):
+        q = self.state().q
+        check_start(self.name, trajectory, q, cfg.start_tolerance)
+        check_stream(
+            self.name,
+            substitute_start(trajectory, q),
+            replace(cfg.limits, acceleration_scale=None, jerk_scale=None),
+            "trajectory samples",
+        )  # position, velocity, gripper and box of the samples
+        for seg in self._segments(trajectory):
             if seg.stop > seg.start:
-                worst = max(worst, self._stream(trajectory, seg.start, seg.stop))
+                start_q = q if seg.start == 0 else trajectory.q[seg.start]
+                _, stream = self.segment_stream(trajectory, seg.start, seg.stop, start_q)
+                check_stream(self.name, stream, cfg.limits, self._what(trajectory, seg))
+
+    @staticmethod
+    def _what(trajectory: JointTrajectory, seg: _Segment) -> str:
+        t0, t1 = trajectory.t[seg.start], trajectory.t[seg.stop]
+        return f"1 kHz spline of samples {seg.start}..{seg.stop} (t={t0:.2f}..{t1:.2f} s)"
+
+    def execute(self, trajectory: JointTrajectory) -> ExecutionReport:
+        self.check(trajectory)
+        worst, events = 0.0, 0
+        for seg in self._segments(trajectory):
+            if seg.stop > seg.start:
+                worst = max(worst, self._stream(trajectory, seg))
             if seg.gripper is not None:
                 self._gripper(seg.gripper)
                 events += 1
@@ -335,35 +485,45 @@ class FrankaRobot:
             self.name, len(trajectory), trajectory.duration, worst, final, events
         )
 
-    def _stream(self, trajectory: JointTrajectory, start: int, stop: int) -> float:
-        """Samples start..stop through a clamped C2 spline from the measured start, at 1 kHz.
+    def _stream(self, trajectory: JointTrajectory, seg: _Segment) -> float:
+        """One segment through a clamped C2 spline from the measured start, at 1 kHz.
 
-        The spline has zero velocity at both ends and continuous accelerations, so the commanded
-        positions have bounded jerk at every 1 ms cycle (libfranka rejects discontinuities).
+        The spline has zero velocity at both ends and continuous accelerations; its commands at
+        the controller rate are checked (from the joints measured as control starts) before the
+        first one is written. A missed cycle evaluates the same spline at the later time, so its
+        velocity over that period is the spline's too.
         """
-        from scipy.interpolate import CubicSpline
-
         fr = self._fr
-        t = trajectory.t[start : stop + 1] - trajectory.t[start]
-        q = np.array(trajectory.q[start : stop + 1])
+        start, stop = seg.start, seg.stop
         try:
             control = self.robot.start_joint_position_control(fr.ControllerMode.JointImpedance)
             state, _ = control.readOnce()
-            q[0] = np.asarray(state.q, dtype=np.float64)  # continue exactly from the arm
-            spline = CubicSpline(t, q, bc_type="clamped")
+            measured = np.asarray(state.q, dtype=np.float64)
+            spline, stream = self.segment_stream(trajectory, start, stop, measured)
+            try:
+                check_stream(self.name, stream, self.config.limits, self._what(trajectory, seg))
+            except TrajectoryLimitError:
+                # the arm drifted since `check`: end the motion where it is, then refuse
+                hold = fr.JointPositions(measured.tolist())
+                hold.motion_finished = True
+                control.writeOnce(hold)
+                raise
+            duration = float(stream.t[-1])
             elapsed, worst = 0.0, 0.0
             while True:
                 state, period = control.readOnce()
                 elapsed += float(period.to_sec())
-                target = spline(min(elapsed, t[-1]))
+                target = spline(min(elapsed, duration))
                 worst = max(worst, float(np.abs(np.asarray(state.q) - target).max()))
                 command = fr.JointPositions(target.tolist())
-                done = elapsed >= t[-1]
+                done = elapsed >= duration
                 if done:
                     command.motion_finished = True
                 control.writeOnce(command)
                 if done:
                     return worst
+        except TrajectoryLimitError:
+            raise
         except Exception as e:
             self._stop()
             raise RobotError(
@@ -373,6 +533,9 @@ class FrankaRobot:
 
     def _gripper(self, width: float) -> None:
         cfg = self.config
+        lo, hi = cfg.limits.gripper_range
+        if not lo - 1e-9 <= width <= hi + 1e-9:  # `check` refused it already; never clamp
+            raise RobotError(f"franka: gripper command {width:.4f} m outside [{lo}, {hi}] m")
         if self.gripper is None:
             return
         current = self._width()
@@ -400,6 +563,7 @@ class FrankaRobot:
 
 
 __all__: Sequence[str] = (
+    "ROBOT_LIMITS",
     "ExecutionReport",
     "FrankaConfig",
     "FrankaRobot",
@@ -409,5 +573,6 @@ __all__: Sequence[str] = (
     "SimRobot",
     "SimRobotConfig",
     "check_start",
+    "check_stream",
     "split_at_gripper_events",
 )

@@ -3,9 +3,12 @@
 The real loop runs each skill in the synchronised simulator, records the arm's joint positions
 at every control step (`league_ms.real.recording`) and sends that time-parameterised trajectory
 open-loop to the robot (paper Sec. IV-E). Nothing reaches a robot before `check_trajectory`
-has passed it against joint position limits, joint velocity (and optionally acceleration)
-limits, and a TCP workspace box; every violation is reported with the joint (or TCP axis) and
-the time at which it happens, so a refused trajectory says exactly what would have gone wrong.
+has passed it against joint position limits, joint velocity (and optionally acceleration and
+jerk) limits, the gripper command range and a TCP workspace box; every violation is reported
+with the joint (or TCP axis) and the time at which it happens, so a refused trajectory says
+exactly what would have gone wrong. A robot interface checks once more what it will *stream*
+(league_ms.real.robot: its samples after the first one is replaced by the measured joints, or
+the spline it sends at the controller rate), with accelerations and jerks always on.
 
 The module is numpy-only (plus pinocchio for the workspace check), so a robot-side process can
 load and check trajectory files without SAPIEN or torch.
@@ -37,6 +40,14 @@ PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
 """rad, Franka Emika Panda datasheet (equal to ManiSkill's panda_v2.urdf)."""
 PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
 """rad, Franka Emika Panda datasheet (equal to ManiSkill's panda_v2.urdf)."""
+PANDA_JERK_LIMITS = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
+"""rad/s^3, Franka Emika Panda datasheet (libfranka refuses a command stream beyond them)."""
+
+GRIPPER_MIN_COMMAND = -0.02
+"""m: the most negative finger distance the simulator commands ("close with force"; ManiSkill's
+Panda gripper targets each finger in [-0.01, 0.04] m)."""
+GRIPPER_MAX_WIDTH = 0.08
+"""m: Franka Hand / ManiSkill Panda fully open finger distance."""
 
 FORMAT_VERSION = 1
 """Version written into trajectory JSON files."""
@@ -132,6 +143,12 @@ class JointTrajectory:
         v = self.velocities()
         mid = 0.5 * (self.t[1:] + self.t[:-1])
         return np.diff(v, axis=0) / np.diff(mid)[:, None]
+
+    def jerks(self) -> F64:
+        """[T-3, 7] finite-difference joint jerks (rad/s^3), at samples 2 .. T-2."""
+        if len(self) < 4:
+            return np.zeros((0, self.q.shape[1]))
+        return np.diff(self.accelerations(), axis=0) / np.diff(self.t[1:-1])[:, None]
 
     def position(self, time: float) -> F64:
         """Joint positions at `time` (linear between samples, clamped to the ends)."""
@@ -254,6 +271,8 @@ class LimitKind(enum.Enum):
     POSITION = "joint position"
     VELOCITY = "joint velocity"
     ACCELERATION = "joint acceleration"
+    JERK = "joint jerk"
+    GRIPPER = "gripper command"
     WORKSPACE = "TCP workspace"
     START = "start configuration"
 
@@ -270,7 +289,7 @@ class LimitViolation:
     worst_time: float
     """Trajectory time (s) of the worst sample."""
     value: float
-    """The worst value (rad, rad/s, rad/s^2 or m)."""
+    """The worst value (rad, rad/s, rad/s^2, rad/s^3 or m)."""
     limit: float
     """The limit it crosses."""
     samples: int
@@ -311,7 +330,15 @@ class TrajectoryLimits:
     """Fraction of `max_acceleration` allowed; None skips the check. Finite differences of a
     20 Hz simulator trajectory (a PD-tracked arm) reach about 1.7x the datasheet accelerations
     at the simulator's speed, so enable this together with a time scale >= 1.5 (accelerations
-    shrink with its square) before a real robot."""
+    shrink with its square) before a real robot. Robot interfaces check what they stream with
+    accelerations on whatever this says (league_ms.real.robot.ROBOT_LIMITS)."""
+    max_jerk: tuple[float, ...] = PANDA_JERK_LIMITS
+    """Joint jerk limits (rad/s^3), datasheet values."""
+    jerk_scale: float | None = None
+    """Fraction of `max_jerk` allowed; None skips the check (as for accelerations)."""
+    gripper_range: tuple[float, float] = (GRIPPER_MIN_COMMAND, GRIPPER_MAX_WIDTH)
+    """Allowed gripper commands (m): what the simulator can command, nothing wider than the
+    fully open hand."""
     workspace_low: tuple[float, float, float] = (0.1, -0.6, 0.0)
     """Lower corner of the box (robot base frame, m) the TCP must stay in; z = 0 is the table
     top in every task here (the base stands on the table plane)."""
@@ -321,20 +348,77 @@ class TrajectoryLimits:
     """Check the TCP box (forward kinematics of the ManiSkill Panda model)."""
 
     def __post_init__(self) -> None:
-        for name in ("lower", "upper", "max_velocity", "max_acceleration"):
-            if len(getattr(self, name)) != len(PANDA_JOINTS):
-                raise ValueError(f"TrajectoryLimits.{name} needs {len(PANDA_JOINTS)} values")
-        if any(lo >= hi for lo, hi in zip(self.lower, self.upper, strict=True)):
-            raise ValueError("TrajectoryLimits: every lower limit must be below its upper limit")
-        if not self.velocity_scale > 0:
-            raise ValueError(f"TrajectoryLimits.velocity_scale must be > 0: {self.velocity_scale}")
-        if self.acceleration_scale is not None and not self.acceleration_scale > 0:
+        # Every comparison below is written `not (ok)`: a NaN limit makes `lo >= hi` False too,
+        # which used to switch a check off silently instead of refusing the limits.
+        sizes = {
+            "lower": 7,
+            "upper": 7,
+            "max_velocity": 7,
+            "max_acceleration": 7,
+            "max_jerk": 7,
+            "gripper_range": 2,
+            "workspace_low": 3,
+            "workspace_high": 3,
+        }
+        for name, size in sizes.items():
+            try:
+                values = tuple(float(x) for x in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"TrajectoryLimits.{name} must be {size} numbers, got {getattr(self, name)!r}"
+                ) from None
+            if len(values) != size:
+                raise ValueError(
+                    f"TrajectoryLimits.{name} needs {size} values, got {len(values)}: {values}"
+                )
+            bad = [i for i, x in enumerate(values) if not np.isfinite(x)]
+            if bad:
+                raise ValueError(
+                    f"TrajectoryLimits.{name}[{bad[0]}] must be finite, got {values[bad[0]]}"
+                )
+            object.__setattr__(self, name, values)
+        for name in ("max_velocity", "max_acceleration", "max_jerk"):
+            values = getattr(self, name)
+            bad = [i for i, x in enumerate(values) if not x > 0]
+            if bad:
+                raise ValueError(
+                    f"TrajectoryLimits.{name}[{bad[0]}] ({PANDA_JOINTS[bad[0]]}) must be > 0, "
+                    f"got {values[bad[0]]}"
+                )
+        for j, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+            if not lo < hi:
+                raise ValueError(
+                    f"TrajectoryLimits: lower[{j}] ({PANDA_JOINTS[j]}) {lo} must be below "
+                    f"upper[{j}] {hi}"
+                )
+        m = self.position_margin
+        if not (np.isfinite(m) and m >= 0):
+            raise ValueError(f"TrajectoryLimits.position_margin must be finite and >= 0: {m}")
+        narrow = min(hi - lo for lo, hi in zip(self.lower, self.upper, strict=True))
+        if not 2 * m < narrow:
             raise ValueError(
-                f"TrajectoryLimits.acceleration_scale must be > 0 or None: "
-                f"{self.acceleration_scale}"
+                f"TrajectoryLimits.position_margin {m} leaves no room inside a joint range of "
+                f"{narrow:.4f} rad"
             )
-        if any(lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high, strict=True)):
-            raise ValueError("TrajectoryLimits: workspace_low must be below workspace_high")
+        if not (np.isfinite(self.velocity_scale) and self.velocity_scale > 0):
+            raise ValueError(
+                f"TrajectoryLimits.velocity_scale must be finite and > 0: {self.velocity_scale}"
+            )
+        for name in ("acceleration_scale", "jerk_scale"):
+            scale = getattr(self, name)
+            if scale is not None and not (np.isfinite(scale) and scale > 0):
+                raise ValueError(
+                    f"TrajectoryLimits.{name} must be finite and > 0, or None: {scale}"
+                )
+        lo, hi = self.gripper_range
+        if not lo < hi:
+            raise ValueError(f"TrajectoryLimits.gripper_range must be (low, high), got {(lo, hi)}")
+        for axis, lo, hi in zip("xyz", self.workspace_low, self.workspace_high, strict=True):
+            if not lo < hi:
+                raise ValueError(
+                    f"TrajectoryLimits: workspace_low.{axis} {lo} must be below workspace_high."
+                    f"{axis} {hi}"
+                )
 
 
 def _violations(
@@ -422,6 +506,19 @@ def check_trajectory(
         out += _violations(
             LimitKind.ACCELERATION, names, tr.t[1:-1], tr.accelerations(), -amax, amax, "rad/s^2"
         )
+    if lim.jerk_scale is not None and len(tr) >= 4:
+        jmax = np.asarray(lim.max_jerk) * lim.jerk_scale
+        out += _violations(LimitKind.JERK, names, tr.t[2:-1], tr.jerks(), -jmax, jmax, "rad/s^3")
+    g_lo, g_hi = lim.gripper_range
+    out += _violations(
+        LimitKind.GRIPPER,
+        ("gripper",),
+        tr.t,
+        tr.gripper_width[:, None],
+        np.array([g_lo - 1e-9]),
+        np.array([g_hi + 1e-9]),
+        "m",
+    )
     if lim.check_workspace:
         tcp = tcp_positions(tr.q, tr.gripper_width)
         out += _violations(

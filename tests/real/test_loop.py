@@ -4,6 +4,7 @@ recorded images), and every refusal path ending the loop without sending a traje
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -18,7 +19,7 @@ from league_ms.perception.sources import CallableSource, write_image
 from league_ms.real.cli import RealConfig, real_main
 from league_ms.real.errors import MissingTaskObjectError, TrajectoryLimitError
 from league_ms.real.loop import LoopStatus, RealLoop, RealLoopConfig
-from league_ms.real.robot import RecordingRobot, SimRobot
+from league_ms.real.robot import ROBOT_LIMITS, RecordingRobot, SimRobot, SimRobotConfig
 from league_ms.real.trajectory import JointTrajectory, TrajectoryLimits, check_trajectory
 
 
@@ -150,6 +151,23 @@ def test_limit_violation_refuses_and_sends_nothing(stack_world, tmp_path):
     np.testing.assert_allclose(robot.state().q, q0, atol=1e-6)
     assert _no_trajectories(tmp_path)
     assert report.steps[0].run is not None and report.steps[0].run.success  # it ran in sim only
+
+
+def test_robot_own_stream_check_refuses_before_anything_is_written(stack_world, tmp_path):
+    """The loop's limits pass the skill's samples; the robot's (here 5 % of the velocity limits)
+    refuse the targets it would stream: the loop asks the robot before writing or moving."""
+    w = stack_world
+    w.real.env.reset(seed=3)
+    slow = SimRobotConfig(limits=replace(ROBOT_LIMITS, velocity_scale=0.05))
+    robot = SimRobot(w.real.env, slow)
+    q0 = robot.state().q.copy()
+    report, _ = _loop(w, w.source.render(), tmp_path, robot=robot)
+    assert report.status is LoopStatus.REFUSED
+    assert isinstance(report.error, TrajectoryLimitError)
+    assert str(report.error).startswith("sim: position targets")
+    assert {v.kind.name for v in report.error.violations} == {"VELOCITY"}
+    np.testing.assert_allclose(robot.state().q, q0, atol=1e-6)
+    assert _no_trajectories(tmp_path) and report.steps[0].execution is None
 
 
 class _Idle:

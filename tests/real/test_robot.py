@@ -196,7 +196,7 @@ def test_franka_without_pylibfranka_raises_missing_dependency(monkeypatch):
 
 
 def test_franka_streams_a_smooth_joint_trajectory_and_grasps(monkeypatch):
-    fake = _FakeFranka(REST + 0.01)  # 10 mrad off the recorded start: continued smoothly
+    fake = _FakeFranka(REST + 0.001)  # 1 mrad off the recorded start: continued smoothly
     monkeypatch.setitem(sys.modules, "pylibfranka", fake.module())
     robot = FrankaRobot(FrankaConfig("172.16.0.2"))
     assert fake.collision is not None
@@ -210,7 +210,7 @@ def test_franka_streams_a_smooth_joint_trajectory_and_grasps(monkeypatch):
     steps = np.abs(np.diff(cmds, axis=0)) / 0.001
     assert (steps.max(0) < PANDA_VELOCITY_LIMITS).all()
     np.testing.assert_allclose(cmds[-1], tr.end, atol=1e-9)
-    np.testing.assert_allclose(cmds[0], REST + 0.01, atol=1e-4)
+    np.testing.assert_allclose(cmds[0], REST + 0.001, atol=1e-4)
     assert sum(fake.finished) == fake.started and fake.finished[-1]
     assert rep.final_error < 1e-9
 
