@@ -165,7 +165,7 @@ class _Step:
         positions: list[int] = []
         key_terms: list[int] = []
         self.binds: list[tuple[int, int]] = []  # (fact position, parameter) first bound here
-        self.checks: list[tuple[int, int]] = []  # (fact position, parameter) bound earlier here
+        self.checks: list[tuple[int, int]] = []  # (fact position, parameter) repeated in the atom
         new: dict[int, int] = {}
         for pos, t in enumerate(terms, start=1):
             if t < 0 or t in bound:
@@ -186,17 +186,8 @@ class _Step:
         else:
             self.key = _instantiator(-1, tuple(key_terms))
         bound.update(new)
-        # (in)equalities whose both sides are known once this step is done
-        self.constraints = [
-            (x, y, eq)
-            for x, y, eq in constraints
-            if (x < 0 or x in bound) and (y < 0 or y in bound) and not _known(x, y, bound, new)
-        ]
-
-
-def _known(x: int, y: int, bound: set[int], new: dict[int, int]) -> bool:
-    """Both sides of a constraint were bound before the current step (checked earlier)."""
-    return (x < 0 or (x in bound and x not in new)) and (y < 0 or (y in bound and y not in new))
+        # of the (in)equalities still open before this step, those it decides
+        self.constraints = [c for c in constraints if _both_bound(c, bound)]
 
 
 class _Schema:
