@@ -39,24 +39,26 @@ from league_ms.envs.articulated import (
     GRASPABLE_TYPE,
     ArticulatedTaskConfig,
     ArticulatedTaskEnv,
-    CoffeeMachineGeometry,
     GraspableSpec,
-    build_coffee_machine,
-    build_drawer_cabinet,
-    compose,
-    from_local,
-    lid_edge,
-    lid_point,
-    to_local,
 )
 from league_ms.envs.base import FeatureLayout, StepState, classifier, operator_reward
 from league_ms.envs.building import build_box_actor
 from league_ms.envs.geometry import (
+    compose,
+    from_local,
     reduce_angle,
+    to_local,
     wrap_angle,
     wrist_neutral_yaw,
     yaw_of,
     yaw_quat,
+)
+from league_ms.envs.pieces import (
+    CoffeeMachineGeometry,
+    build_coffee_machine,
+    build_drawer_cabinet,
+    lid_edge,
+    lid_point,
 )
 from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition

@@ -79,6 +79,8 @@ class StackAtTargetConfig(TaskEnvConfig):
     """Minimum xy distance between sampled cubes, target and parking spot (m)."""
     place_height: float = 0.1
     """Lift height (m above the support) that completes the Pick reward's lift term."""
+    num_candidates: int = 64
+    """Candidates per sampled point (more cubes need more to keep min_separation)."""
 
 
 @register_env("StackAtTarget-v0", max_episode_steps=400)
@@ -128,7 +130,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         self.spot_pos = torch.zeros((n, 3), device=dev)
         self._cube_cols = [self.object_index[c] for c in self.CUBES]
         self._cube_ids = torch.tensor(self._cube_cols, device=dev)
-        self._two = torch.arange(n_cubes, device=dev)
+        self._cube_range = torch.arange(n_cubes, device=dev)
         self._target_id = self.object_index["target"]
         self._table_id = self.object_index["table"]
         kinds = torch.zeros(len(self.objects), dtype=torch.long)  # 0 cube, 1 target, 2 table
@@ -136,29 +138,56 @@ class StackAtTargetEnv(LeagueTaskEnv):
         self._kind = kinds.to(dev)
 
     def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
+        """Target, then each cube apart from the target and the cubes before it, then the
+        parking spot apart from all; with probability `blocking_fraction` one non-bottom cube
+        (the top one with two cubes, else drawn) is put on the target instead. Options
+        `blocking` (bool) and `blocker` (a cube name) force that case (tests, demos)."""
         cfg = self.config
         b, dev, h = len(env_idx), self.device, cfg.cube_half_size
         rng = self._batched_episode_rng[env_idx]
-        lo, hi, sep = cfg.workspace_low, cfg.workspace_high, cfg.min_separation
-        target = sample_xy(rng, lo, hi, device=dev, what="target")
+        lo, hi, sep, m = (
+            cfg.workspace_low,
+            cfg.workspace_high,
+            cfg.min_separation,
+            cfg.num_candidates,
+        )
+        n_cubes = len(self.CUBES)
+        target = sample_xy(rng, lo, hi, num_candidates=m, device=dev, what="target")
         blocking = torch.as_tensor(rng.uniform() < cfg.blocking_fraction, device=dev)
-        if "blocking" in options:  # force the case (tests, demos)
+        if "blocking" in options:
             blocking = torch.full((b,), bool(options["blocking"]), device=dev)
-        c1 = sample_xy(rng, lo, hi, [(target, sep)], device=dev, what="cube1")
-        c2_free = sample_xy(rng, lo, hi, [(target, sep), (c1, sep)], device=dev, what="cube2")
+        blocker = torch.full((b,), n_cubes - 1, device=dev)
+        if n_cubes > 2:  # any cube but the bottom one of the training stack
+            blocker = torch.as_tensor(rng.randint(1, n_cubes), device=dev)
+        if "blocker" in options:
+            blocker = torch.full((b,), self.CUBES.index(options["blocker"]), device=dev)
+        avoid = [(target, sep)]
+        free = []
+        for name in self.CUBES:
+            free.append(sample_xy(rng, lo, hi, avoid, num_candidates=m, device=dev, what=name))
+            avoid.append((free[-1], sep))
         jitter = torch.as_tensor(
             rng.uniform(-0.004, 0.004, size=2), dtype=torch.float32, device=dev
         )
-        c2 = torch.where(blocking[:, None], target + jitter, c2_free)
+        xys = [
+            torch.where((blocking & (blocker == k))[:, None], target + jitter, xy)
+            for k, xy in enumerate(free)
+        ]
         spot = sample_xy(
-            rng, lo, hi, [(target, sep), (c1, sep), (c2, sep)], device=dev, what="parking spot"
+            rng,
+            lo,
+            hi,
+            [(target, sep), *[(xy, sep) for xy in xys]],
+            num_candidates=m,
+            device=dev,
+            what="parking spot",
         )
         yaws = torch.as_tensor(
-            rng.uniform(0, torch.pi / 2, size=2), dtype=torch.float32, device=dev
+            rng.uniform(0, torch.pi / 2, size=n_cubes), dtype=torch.float32, device=dev
         )
-        for cube, xy, yaw in ((self.cubes[0], c1, yaws[:, 0]), (self.cubes[1], c2, yaws[:, 1])):
+        for k, (cube, xy) in enumerate(zip(self.cubes, xys, strict=True)):
             p = torch.cat([xy, torch.full((b, 1), h, device=dev)], dim=1)
-            cube.set_pose(Pose.create_from_pq(p=p, q=yaw_quat(yaw)))
+            cube.set_pose(Pose.create_from_pq(p=p, q=yaw_quat(yaws[:, k])))
         self.target_pos[env_idx] = torch.cat([target, torch.zeros((b, 1), device=dev)], 1)
         self.spot_pos[env_idx] = torch.cat([spot, torch.zeros((b, 1), device=dev)], 1)
         self._sync_marker(env_idx)
@@ -183,9 +212,9 @@ class StackAtTargetEnv(LeagueTaskEnv):
     def _object_poses_world(self) -> torch.Tensor:
         n = self.num_envs
         unit = torch.tensor([1.0, 0, 0, 0], device=self.device).expand(n, 4)
-        poses = [None] * len(self.objects)
-        poses[self._cube_cols[0]] = self.cubes[0].pose.raw_pose
-        poses[self._cube_cols[1]] = self.cubes[1].pose.raw_pose
+        poses: list[torch.Tensor | None] = [None] * len(self.objects)
+        for col, cube in zip(self._cube_cols, self.cubes, strict=True):
+            poses[col] = cube.pose.raw_pose
         poses[self._target_id] = torch.cat([self.target_pos, unit], -1)
         poses[self._table_id] = torch.cat([self.spot_pos, unit], -1)
         return torch.stack(poses, dim=1)
@@ -199,7 +228,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         n = self.num_envs
         h = torch.full((n, 1), self.config.cube_half_size, device=self.device)
         t = torch.full((n, 1), self.config.target_half_size, device=self.device)
-        return {"cube1": h, "cube2": h, "target": t}
+        return {**dict.fromkeys(self.CUBES, h), "target": t}
 
     def _step_state_extra(self, pose: torch.Tensor) -> dict[str, torch.Tensor]:
         """All relations once per step: on [N, n, n] (On(i, j)), clear [N, n] (Clear(j))."""
@@ -215,7 +244,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
         on_cube = (dxy <= cfg.stack_xy_tolerance) & ((rel[..., 2] - 2 * h).abs() < 0.01)
         is_cube = self._kind == 0
         on_rows = on_cube & is_cube[None, None, :]
-        on_rows[:, self._two, ci] = False  # a cube is never on itself
+        on_rows[:, self._cube_range, ci] = False  # a cube is never on itself
         on_rows[:, :, self._target_id] = on_target
         on_rows[:, :, self._table_id] = on_table
         on = torch.zeros((p.shape[0], p.shape[1], p.shape[1]), dtype=torch.bool, device=p.device)

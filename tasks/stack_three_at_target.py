@@ -17,12 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
 from mani_skill.utils.registration import register_env
-from mani_skill.utils.structs import Pose
 
-from league_ms.envs.geometry import yaw_quat
-from league_ms.envs.sampling import sample_xy
 from tasks.stack_at_target import StackAtTargetConfig, StackAtTargetEnv
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stack_three_at_target"
@@ -45,6 +41,8 @@ class StackThreeAtTargetConfig(StackAtTargetConfig):
     a two-cube stack would hit the stack."""
     num_candidates: int = 256
     """Candidates per sampled point (five points must keep min_separation)."""
+    blocking_fraction: float = 0.3
+    """Probability that cube2 or cube3 (drawn) starts on the target region."""
 
 
 @register_env("StackThreeAtTarget-v0", max_episode_steps=600)
@@ -56,51 +54,3 @@ class StackThreeAtTargetEnv(StackAtTargetEnv):
     config: StackThreeAtTargetConfig
     CUBES = CUBES
     CUBE_COLORS = COLORS
-
-    def _initialize_task(self, env_idx: torch.Tensor, options: dict) -> None:
-        cfg = self.config
-        b, dev, h = len(env_idx), self.device, cfg.cube_half_size
-        rng = self._batched_episode_rng[env_idx]
-        lo, hi = cfg.workspace_low, cfg.workspace_high
-        sep, m = cfg.min_separation, cfg.num_candidates
-        target = sample_xy(rng, lo, hi, num_candidates=m, device=dev, what="target")
-        blocking = torch.as_tensor(rng.uniform() < cfg.blocking_fraction, device=dev)
-        if "blocking" in options:  # force the case (tests, demos)
-            blocking = torch.full((b,), bool(options["blocking"]), device=dev)
-        blocker = torch.as_tensor(rng.randint(1, len(CUBES)), device=dev)  # cube2 or cube3
-        if "blocker" in options:
-            blocker = torch.full((b,), CUBES.index(options["blocker"]), device=dev)
-        jitter = torch.as_tensor(rng.uniform(-0.004, 0.004, size=2), dtype=torch.float32).to(dev)
-        avoid = [(target, sep)]
-        xys = []
-        for k, name in enumerate(CUBES):
-            free = sample_xy(rng, lo, hi, avoid, num_candidates=m, device=dev, what=name)
-            on_target = (blocking & (blocker == k))[:, None]
-            xy = torch.where(on_target, target + jitter, free)
-            avoid.append((xy, sep))
-            xys.append(xy)
-        spot = sample_xy(rng, lo, hi, avoid, num_candidates=m, device=dev, what="parking spot")
-        yaws = torch.as_tensor(rng.uniform(0, torch.pi / 2, size=len(CUBES)), dtype=torch.float32)
-        yaws = yaws.to(dev)
-        for k, (cube, xy) in enumerate(zip(self.cubes, xys, strict=True)):
-            p = torch.cat([xy, torch.full((b, 1), h, device=dev)], dim=1)
-            cube.set_pose(Pose.create_from_pq(p=p, q=yaw_quat(yaws[:, k])))
-        self.target_pos[env_idx] = torch.cat([target, torch.zeros((b, 1), device=dev)], 1)
-        self.spot_pos[env_idx] = torch.cat([spot, torch.zeros((b, 1), device=dev)], 1)
-        self._sync_marker(env_idx)
-
-    def _object_poses_world(self) -> torch.Tensor:
-        n = self.num_envs
-        unit = torch.tensor([1.0, 0, 0, 0], device=self.device).expand(n, 4)
-        poses: list[torch.Tensor | None] = [None] * len(self.objects)
-        for col, cube in zip(self._cube_cols, self.cubes, strict=True):
-            poses[col] = cube.pose.raw_pose
-        poses[self._target_id] = torch.cat([self.target_pos, unit], -1)
-        poses[self._table_id] = torch.cat([self.spot_pos, unit], -1)
-        return torch.stack(poses, dim=1)
-
-    def _feature_extras(self) -> dict[str, torch.Tensor]:
-        n = self.num_envs
-        h = torch.full((n, 1), self.config.cube_half_size, device=self.device)
-        t = torch.full((n, 1), self.config.target_half_size, device=self.device)
-        return {**{c: h for c in CUBES}, "target": t}

@@ -38,12 +38,11 @@ from mani_skill.utils.structs import Actor, Pose
 from league_ms.envs.articulated import (
     ArticulatedTaskConfig,
     ArticulatedTaskEnv,
-    DrawerCabinet,
     GraspableSpec,
-    build_drawer_cabinet,
 )
 from league_ms.envs.building import Color, add_box
 from league_ms.envs.geometry import yaw_quat
+from league_ms.envs.pieces import DrawerCabinet, build_drawer_cabinet
 from league_ms.envs.sampling import sample_xy
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stow_hammer"

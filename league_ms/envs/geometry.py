@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
 
@@ -85,3 +87,46 @@ def wrist_neutral_yaw(yaw: torch.Tensor, period: float, point: torch.Tensor) -> 
     """
     centre = torch.atan2(point[:, 1], point[:, 0]) + WRIST_CENTRE_OFFSET
     return nearest_symmetric_yaw(centre, yaw, period)
+
+
+def compose(frame: torch.Tensor, local: Any) -> torch.Tensor:
+    """[N, 7] poses `frame` [N, 7] (position + wxyz) followed by a constant `local` pose
+    (a sapien.Pose, or a [7] tensor on frame's device, which saves a host copy per call).
+
+    The same as ManiSkill's `Pose * Pose` at a fifth of its cost (it runs on every step)."""
+    if not isinstance(local, torch.Tensor):  # a sapien.Pose
+        local = pose_tensor(local, frame.device)
+    n = frame.shape[0]
+    pos = frame[:, :3] + quat_apply(frame[:, 3:], local[:3].expand(n, 3))
+    return torch.cat([pos, quat_multiply(frame[:, 3:], local[3:].expand(n, 4))], dim=-1)
+
+
+def pose_tensor(pose: Any, device: torch.device | str) -> torch.Tensor:
+    """[7] position + wxyz of a sapien.Pose (anything with `p` and `q`) on `device`."""
+    return torch.tensor([*pose.p, *pose.q], dtype=torch.float32, device=device)
+
+
+def quat_conjugate(q: torch.Tensor) -> torch.Tensor:
+    """Inverse rotation of unit wxyz quaternions [..., 4]."""
+    return q * torch.tensor([1.0, -1.0, -1.0, -1.0], device=q.device, dtype=q.dtype)
+
+
+def to_local(frame: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """Points [..., 3] expressed in frames [..., 7] (position + wxyz), broadcasting."""
+    rel = points - frame[..., :3]
+    q = quat_conjugate(frame[..., 3:]).expand(*rel.shape[:-1], 4)
+    return quat_apply(q, rel)
+
+
+def from_local(frame: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
+    """Points given in frames [..., 7] (offset [..., 3] or [3]) back in the parent frame."""
+    off = offset.expand(*frame.shape[:-1], 3)
+    return frame[..., :3] + quat_apply(frame[..., 3:], off)
+
+
+def body_z_axis(q: torch.Tensor) -> torch.Tensor:
+    """The body z axis [..., 3] of orientations q [..., 4] (wxyz)."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack(
+        (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)), dim=-1
+    )

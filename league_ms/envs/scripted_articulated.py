@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.articulated import from_local, lid_point
 from league_ms.envs.base import StepState
-from league_ms.envs.geometry import local_x_axis, wrap_angle, yaw_of
+from league_ms.envs.geometry import from_local, local_x_axis, wrap_angle, yaw_of
 from league_ms.envs.geometry import reduce_angle as _reduce
 from league_ms.envs.geometry import wrist_neutral_yaw as _comfortable
+from league_ms.envs.pieces import lid_point
 from league_ms.envs.scripted import Phase, ScriptedSkillConfig, TopDownPick, WaypointSkill
 
 if TYPE_CHECKING:
