@@ -6,7 +6,7 @@ STAMP := $(VENV)/.league-ms-stamp
 PY    := $(VENV)/bin/python
 PYTEST_ARGS ?=
 
-.PHONY: test test-slow test-gpu demo lint format setup clean
+.PHONY: test test-slow test-gpu gpu-bundle demo lint format setup clean
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
@@ -20,8 +20,13 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)
 
+# the gpu tier fails when any of its tests is skipped (tests/gpu_guard.py): a CUDA-less run is red
 test-gpu: $(STAMP)
-	$(PY) -m pytest -m gpu $(PYTEST_ARGS)
+	$(PY) -m pytest -m gpu -p tests.gpu_guard $(PYTEST_ARGS)
+
+# the offline bundle a bare CUDA machine needs (scripts/gpu_check.sh installs and runs it)
+gpu-bundle: $(STAMP)
+	$(PY) scripts/gpu_bundle.py
 
 demo: $(STAMP)
 	$(VENV)/bin/league-ms demo
