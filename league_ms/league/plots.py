@@ -31,16 +31,7 @@ def plot_progress(records: Sequence[dict[str, Any]], out: str | Path, title: str
             label="training executions",
         )
     if evals:
-        steps = [r["step"] for r in evals]
-        mean = [r["progress_mean"] for r in evals]
-        std = [r.get("progress_std", 0.0) for r in evals]
-        ax.plot(steps, mean, "o-", label="evaluation")
-        ax.fill_between(
-            steps,
-            [m - s for m, s in zip(mean, std, strict=True)],
-            [m + s for m, s in zip(mean, std, strict=True)],
-            alpha=0.2,
-        )
+        _eval_band(ax, evals, "evaluation", alpha=0.2)
     ax.set_xlabel("env steps")
     ax.set_ylabel("task progress")
     ax.set_ylim(-0.02, 1.02)
@@ -66,6 +57,23 @@ def plot_proficiency(records: Sequence[dict[str, Any]], out: str | Path, title: 
     if skills:
         ax.legend(loc="lower right")
     return _save(fig, out)
+
+
+def _eval_band(
+    ax: Any, evals: Sequence[dict[str, Any]], label: str, alpha: float, ms: float = 6
+) -> None:
+    """Evaluated progress vs env steps, mean line and a +- std band in its colour."""
+    steps = [r["step"] for r in evals]
+    mean = [r["progress_mean"] for r in evals]
+    std = [r.get("progress_std", 0.0) for r in evals]
+    (line,) = ax.plot(steps, mean, "o-", ms=ms, label=label)
+    ax.fill_between(
+        steps,
+        [m - s for m, s in zip(mean, std, strict=True)],
+        [m + s for m, s in zip(mean, std, strict=True)],
+        color=line.get_color(),
+        alpha=alpha,
+    )
 
 
 def _save(fig: Any, out: str | Path) -> Path:
@@ -102,19 +110,8 @@ def plot_runs_progress(
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for label, records in curves.items():
         evals = [r for r in records if r.get("kind") == "eval"]
-        if not evals:
-            continue
-        steps = [r["step"] for r in evals]
-        mean = [r["progress_mean"] for r in evals]
-        std = [r.get("progress_std", 0.0) for r in evals]
-        (line,) = ax.plot(steps, mean, "o-", ms=3, label=label)
-        ax.fill_between(
-            steps,
-            [m - s for m, s in zip(mean, std, strict=True)],
-            [m + s for m, s in zip(mean, std, strict=True)],
-            color=line.get_color(),
-            alpha=0.15,
-        )
+        if evals:
+            _eval_band(ax, evals, label, alpha=0.15, ms=3)
     ax.set_xlabel("env steps (this task)")
     ax.set_ylabel("task progress (evaluation)")
     ax.set_ylim(-0.02, 1.02)
