@@ -247,13 +247,81 @@ def _dispatch(table: dict[str, tuple[str, str, str, str]], argv: Sequence[str], 
     return result if isinstance(result, int) else 0
 
 
+DEBUG_FLAG = "--debug"
+"""Anywhere on the command line: errors show their traceback instead of one or two lines."""
+
+EXIT_ERROR = 2
+"""Exit status of a refused input or a project error (a named, one/two-line message)."""
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as a shell reports it)."""
+
+
+_debug = False
+
+
+def debugging() -> bool:
+    """True inside `main` with --debug: commands that report their own errors re-raise them."""
+    return _debug
+
+
+def _is_project_error(e: BaseException) -> bool:
+    """An error the user can act on from its message: one of league_ms' (or its task modules')
+    own classes, a file the OS refused, or malformed YAML. Anything else is a bug and keeps its
+    traceback. Decided by the class's module so that `plan`'s fast path imports nothing more."""
+    if isinstance(e, OSError):
+        return True
+    for cls in type(e).__mro__:
+        root = cls.__module__.split(".")[0]
+        if root in ("league_ms", "tasks", "yaml"):
+            return True
+    return False
+
+
+def _message(prog: str, e: BaseException) -> str:
+    """One line, or two where the error says more: `<prog>: error: <first line>`; a long list
+    (every limit violation, say) is cut after its first item with how many more it has."""
+    if isinstance(e, OSError) and e.filename is not None and str(e.filename) not in str(e):
+        text = f"{e.filename}: {e.strerror or e}"
+    else:
+        text = str(e).strip() or type(e).__name__
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    first = f"{prog}: error: {lines[0]}"
+    if len(lines) == 1:
+        return first
+    more = len(lines) - 2
+    second = "  " + lines[1] + (f" (+{more} more; {DEBUG_FLAG} shows all)" if more else "")
+    return first + "\n" + second
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """The error boundary of every command: project errors become one or two lines naming the
+    file / key / value at fault and exit status 2, Ctrl-C exits 130 (a command that was training
+    has said what its last checkpoint is); `--debug` lets either propagate with its traceback."""
+    global _debug
     args = sys.argv[1:] if argv is None else list(argv)
-    if args and args[0] == "plan":
-        cfg = _plan_config(args[1:])
-        if cfg is not None:
-            return plan_main(cfg)
-    return _dispatch(COMMANDS, args, "league-ms")
+    debug = DEBUG_FLAG in args
+    args = [a for a in args if a != DEBUG_FLAG]
+    previous, _debug = _debug, debug
+    words = [a for a in args[:2] if not a.startswith("-")]
+    prog = " ".join(["league-ms", *words[: 2 if words[:1] == ["bench"] else 1]])
+    try:
+        if args and args[0] == "plan":
+            cfg = _plan_config(args[1:])
+            if cfg is not None:
+                return plan_main(cfg)
+        return _dispatch(COMMANDS, args, "league-ms")
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as e:
+        if debug or not _is_project_error(e):
+            raise
+        print(_message(prog, e), file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        _debug = previous
 
 
 if __name__ == "__main__":

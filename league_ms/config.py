@@ -11,6 +11,7 @@ str), `X | None`, a tuple/list of scalars, or a `dict[str, scalar]`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from collections.abc import Mapping
@@ -147,9 +148,67 @@ def _replace_path(obj: Any, parts: list[str], value: Any, dotted: str, source: s
     if len(parts) == 1:
         tp = typing.get_type_hints(type(obj))[head]
         node = yaml.compose(yaml.safe_dump(value))
-        return dataclasses.replace(obj, **{head: _convert(tp, node, source, dotted)})
-    child = _replace_path(getattr(obj, head), parts[1:], value, dotted, source)
-    return dataclasses.replace(obj, **{head: child})
+        return _replaced(obj, head, _convert(tp, node, source, dotted), dotted, source, value)
+    child = getattr(obj, head)
+    if not dataclasses.is_dataclass(child):
+        raise ConfigError(
+            f"{source}: unknown key '{dotted}' ('{head}' is a single value, not a section)"
+        )
+    child = _replace_path(child, parts[1:], value, dotted, source)
+    return _replaced(obj, head, child, dotted, source, value)
+
+
+def _replaced(obj: Any, name: str, new: Any, dotted: str, source: str, value: Any) -> Any:
+    """`dataclasses.replace` whose validation error (`__post_init__`) names the key and value."""
+    try:
+        return dataclasses.replace(obj, **{name: new})
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{source}: {dotted}={value!r}: {e}") from None
+
+
+def check_fields(
+    cfg: Any,
+    *,
+    positive: tuple[str, ...] = (),
+    non_negative: tuple[str, ...] = (),
+    unit: tuple[str, ...] = (),
+    open_unit: tuple[str, ...] = (),
+    finite: tuple[str, ...] = (),
+    sizes: tuple[str, ...] = (),
+) -> None:
+    """Range checks for a config dataclass' `__post_init__`; raises ValueError naming the field
+    and the value (load_config adds the file, line and section). A None value is not checked
+    (`X | None` fields mean "off"/"default" by None). Every check refuses NaN.
+
+    positive: finite and > 0; non_negative: finite and >= 0; unit: in [0, 1]; open_unit: in
+    (0, 1]; finite: any finite number; sizes: a non-empty sequence of ints >= 1 (layer sizes).
+    """
+    checks = (
+        (positive, lambda v: v > 0, "> 0"),
+        (non_negative, lambda v: v >= 0, ">= 0"),
+        (unit, lambda v: 0 <= v <= 1, "in [0, 1]"),
+        (open_unit, lambda v: 0 < v <= 1, "in (0, 1]"),
+        (finite, lambda v: True, "finite"),
+    )
+    for names, ok, what in checks:
+        for name in names:
+            value = getattr(cfg, name)
+            if value is None:
+                continue
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or not ok(value)
+            ):
+                raise ValueError(f"{name} must be {what}, got {value!r}")
+    for name in sizes:
+        value = getattr(cfg, name)
+        items = tuple(value) if isinstance(value, (tuple, list)) else None
+        if not items or any(isinstance(x, bool) or not isinstance(x, int) or x < 1 for x in items):
+            raise ValueError(f"{name} must be a non-empty list of sizes >= 1, got {value!r}")
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

@@ -52,7 +52,14 @@ class CurriculumConfig:
     failure state fell from proficiency 1.0 to 0.32 in one round."""
 
     def __post_init__(self) -> None:
-        for name in ("episodes_per_round", "train_steps", "max_rounds", "budget_steps"):
+        for name in (
+            "episodes_per_round",
+            "train_steps",
+            "max_rounds",
+            "budget_steps",
+            "converge_rounds",
+            "pool_size",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.pool_sampling not in ("uniform", "balanced"):
@@ -83,6 +90,18 @@ class EvalConfig:
     goals: tuple[str, ...] = ()
     """Goals of `league-ms eval` (empty: every goal of the task)."""
 
+    def __post_init__(self) -> None:
+        # checked at load: `episodes: 0` used to divide by zero after a whole round of work
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.every_rounds < 0:
+            raise ValueError(f"every_rounds must be >= 0 (0: never), got {self.every_rounds}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0 (episode seeds are seed + e), got {self.seed}")
+        empty = [i for i, g in enumerate(self.goals) if not str(g).strip()]
+        if empty:
+            raise ValueError(f"goals[{empty[0]}] is empty")
+
 
 @dataclass(frozen=True)
 class LeagueConfig:
@@ -106,6 +125,8 @@ class LeagueConfig:
     runs_dir: str = "runs"
 
     def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0 (episode seeds derive from it), got {self.seed}")
         if self.num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
         if self.sim_backend == "cpu" and self.num_envs != 1:

@@ -9,7 +9,10 @@
 
 Resuming (`RunDir.open(path)`) truncates metrics.jsonl to the records the last checkpoint had
 written, so a run killed between a metrics write and a checkpoint continues without a gap or a
-repeat.
+repeat; `sweep_temp_files` removes what a killed atomic write left (`.latest.ckpt.*.tmp`).
+A run directory is made only once its config, task and skills have been checked
+(`league-ms train`), and one whose start failed before it wrote anything is removed again
+(`discard_if_unused`).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import datetime as dt
 import importlib.metadata
 import json
 import platform
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -28,6 +32,10 @@ from typing import Any
 from league_ms.skills.checkpoint import atomic_write_text
 
 PACKAGES = ("league-ms", "torch", "mani-skill", "sapien", "gymnasium", "numpy", "ompl", "pin")
+
+_TEMP_FILE = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+"""What `atomic_write_bytes` writes before its rename: `.<name>.<8 random chars>.tmp`."""
+_CREATED = ("config.yaml", "meta.json", "metrics.jsonl")
 
 
 class RunError(RuntimeError):
@@ -125,6 +133,61 @@ class RunDir:
 
     def meta(self) -> dict[str, Any]:
         return json.loads((self.path / "meta.json").read_text())
+
+    def sweep_temp_files(self) -> list[Path]:
+        """Remove the temporary files of atomic writes that a kill interrupted (in the run
+        directory, checkpoints/ and each skills/<operator>/); returns what was removed. Only a
+        run being resumed calls this, so no write of its own is in flight."""
+        folders = [self.path, self.checkpoint_dir]
+        skills = self.path / "skills"
+        if skills.is_dir():
+            folders += sorted(p for p in skills.iterdir() if p.is_dir())
+        removed = []
+        for folder in folders:
+            if not folder.is_dir():
+                continue
+            for p in sorted(folder.iterdir()):
+                if _TEMP_FILE.match(p.name) and p.is_file():
+                    p.unlink(missing_ok=True)
+                    removed.append(p)
+        return removed
+
+    def record_resume(self, config_yaml: str, changed: list[str]) -> None:
+        """A resume that changed resume-safe keys: config.yaml says what the run now uses (so the
+        next resume keeps it) and meta.json lists when and what was changed."""
+        meta = self.meta()
+        meta.setdefault("resumes", []).append(
+            {
+                "at": dt.datetime.now().isoformat(timespec="seconds"),
+                "changed": changed,
+                "argv": sys.argv,
+            }
+        )
+        atomic_write_text(self.config_path, config_yaml)
+        atomic_write_text(self.path / "meta.json", json.dumps(meta, indent=2) + "\n")
+
+    def discard_if_unused(self) -> bool:
+        """Remove this run directory if it holds only what `create` wrote (config, meta, an
+        empty metrics file, empty folders): a start that failed before its first record. True
+        when it was removed; anything else in it (a record, a checkpoint, a plot) keeps it."""
+        if not self.path.is_dir():
+            return False
+        files = [p for p in self.path.rglob("*") if not p.is_dir()]
+        if any(p.parent != self.path or p.name not in _CREATED for p in files):
+            return False
+        if self.metrics_path.is_file() and self.metrics_path.stat().st_size > 0:
+            return False
+        for p in files:
+            p.unlink()
+        for d in sorted((p for p in self.path.rglob("*") if p.is_dir()), reverse=True):
+            d.rmdir()
+        self.path.rmdir()
+        for parent in (self.path.parent, self.path.parent.parent):  # <method>/, <task>/
+            try:
+                parent.rmdir()  # only when empty
+            except OSError:
+                break
+        return True
 
     def log(self, record: dict[str, Any]) -> None:
         """Append one metrics record (must carry an int "step")."""

@@ -189,6 +189,10 @@ def real_main(cfg: RealConfig) -> int:
     try:
         session = RealSession(cfg)
     except (PerceptionError, RealError, ValueError) as e:
+        from league_ms.cli import debugging
+
+        if debugging():
+            raise
         print(f"league-ms real: error: {e}", file=sys.stderr)
         return 2
     try:

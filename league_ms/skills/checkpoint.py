@@ -24,7 +24,7 @@ import json
 import os
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +70,10 @@ class CheckpointHeader:
     payload_bytes: int
     sha256: str
     league_ms_version: str
+    extra: dict[str, Any] = field(default_factory=dict)
+    """What the writer added to the header (`save_checkpoint(header=...)`): a skill's weights
+    name their operator and observation layout, so a file moved under another skill's name is
+    refused. Empty for files written before."""
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
@@ -81,6 +85,9 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp creates 0600 whatever the umask; the file gets the mode open() would give it,
+        # so a shared skill library or run directory is readable as the umask says
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -100,20 +107,49 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     return path
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where Linux reports it (os.umask can only
+    be read by setting it, which would race with other threads creating files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def save_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any], kind: str) -> Path:
+_HEADER_FIELDS = ("format_version", "kind", "payload_bytes", "sha256", "league_ms_version")
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    payload: Mapping[str, Any],
+    kind: str,
+    header: Mapping[str, Any] | None = None,
+) -> Path:
     """Serialise `payload` (tensors, dicts, lists, scalars) atomically under a checked header.
 
     `kind` says what the payload is ("sac-train", "replay-buffer", "skill-weights", ...) so that
-    loading a buffer file where a learner is expected fails with a clear message.
+    loading a buffer file where a learner is expected fails with a clear message. `header`:
+    JSON-able fields repeated in the header (`CheckpointHeader.extra`), readable without
+    unpickling the payload.
     """
     buf = io.BytesIO()
     torch.save(dict(payload), buf)
     body = buf.getvalue()
+    clash = sorted(set(header or {}) & set(_HEADER_FIELDS))
+    if clash:
+        raise CheckpointError(path, f"header fields {clash} are the format's own")
     header = {
+        **(header or {}),
         "format_version": FORMAT_VERSION,
         "kind": kind,
         "payload_bytes": len(body),
@@ -146,6 +182,7 @@ def _split(path: Path, raw: bytes) -> tuple[CheckpointHeader, bytes]:
             payload_bytes=int(fields["payload_bytes"]),
             sha256=str(fields["sha256"]),
             league_ms_version=str(fields.get("league_ms_version", "unknown")),
+            extra={k: v for k, v in fields.items() if k not in _HEADER_FIELDS},
         )
     except (ValueError, KeyError, TypeError, UnicodeDecodeError) as e:
         raise CheckpointCorruptError(path, f"unreadable header ({e})") from e
@@ -176,6 +213,14 @@ def read_header(path: str | os.PathLike[str]) -> CheckpointHeader:
     """Verify a checkpoint file completely (length and checksum) and return its header."""
     path = Path(path)
     return _split(path, _read(path))[0]
+
+
+def inspect_checkpoint(path: str | os.PathLike[str]) -> tuple[CheckpointHeader, str]:
+    """Verify a checkpoint file completely and return its header and the SHA-256 of the whole
+    file (what a skill manifest records), reading it once."""
+    path = Path(path)
+    raw = _read(path)
+    return _split(path, raw)[0], hashlib.sha256(raw).hexdigest()
 
 
 def _read(path: Path) -> bytes:

@@ -6,6 +6,12 @@ layout (the named segments of EXTRACT's output) and `load` refuses a target whos
 naming the first segment that does. The manifest also records the operator's name and
 signature, the algorithm, training steps, the task it was trained in and the league_ms version.
 
+A weights file is tied to its manifest both ways: the manifest records the file's SHA-256
+(`weights_sha256`), and the file's checkpoint header repeats the operator and observation
+layout; `load` (and `verify`) refuse a mismatch, naming both sides, so Place's weights copied
+under Pick's name no longer load silently. A manifest written before the hash existed loads
+with a one-line warning that prints the hash to pin it with.
+
 Layout on disk::
 
     <root>/<operator>/manifest.json            human-readable, written last (atomically)
@@ -16,16 +22,22 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import torch
 
 import league_ms
-from league_ms.skills.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from league_ms.skills.checkpoint import (
+    atomic_write_text,
+    inspect_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
 from league_ms.skills.layout import LayoutError, ObservationLayout
 from league_ms.skills.ppo import PPO, PPOConfig
 from league_ms.skills.sac import SAC, SACConfig
@@ -71,6 +83,8 @@ class SkillManifest:
     weights: str = "weights.ckpt"
     """File name of the weights checkpoint next to the manifest."""
     format_version: int = MANIFEST_VERSION
+    weights_sha256: str | None = None
+    """SHA-256 of the whole weights file (None: a manifest from before it was recorded)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -85,6 +99,7 @@ class SkillManifest:
             "league_ms_version": self.league_ms_version,
             "config": self.config,
             "weights": self.weights,
+            **({"weights_sha256": self.weights_sha256} if self.weights_sha256 else {}),
         }
 
     @classmethod
@@ -108,6 +123,9 @@ class SkillManifest:
                 config=dict(data["config"]),
                 weights=str(data["weights"]),
                 format_version=version,
+                weights_sha256=(
+                    None if data.get("weights_sha256") is None else str(data["weights_sha256"])
+                ),
             )
         except (KeyError, TypeError, ValueError, LayoutError) as e:
             raise SkillLibraryError(f"{where}: malformed manifest ({e})") from e
@@ -187,7 +205,14 @@ class SkillLibrary:
             weights=f"weights-{uuid.uuid4().hex[:12]}.ckpt",
         )
         folder = self._dir(name)
-        save_checkpoint(folder / manifest.weights, {"learner": learner.state_dict()}, WEIGHTS_KIND)
+        weights = save_checkpoint(
+            folder / manifest.weights,
+            {"learner": learner.state_dict()},
+            WEIGHTS_KIND,
+            header={"operator": name, "observation": layout.to_json()},
+        )
+        _, digest = inspect_checkpoint(weights)  # the file as written, read back
+        manifest = replace(manifest, weights_sha256=digest)
         path = folder / "manifest.json"
         atomic_write_text(path, json.dumps(manifest.to_json(), indent=2) + "\n")
         for old in folder.glob("weights-*.ckpt"):  # only now is the previous version unused
@@ -209,6 +234,46 @@ class SkillLibrary:
             raise SkillLibraryError(f"{path}: manifest is not valid JSON ({e})") from e
         return SkillManifest.from_json(data, path)
 
+    def verify(self, operator: LiftedOperator | str) -> SkillManifest:
+        """The manifest of `operator`, once its weights file is shown to be the one it was saved
+        with: the file's SHA-256 is the manifest's, and the operator and observation layout the
+        file's header repeats are the manifest's. Refuses (SkillLibraryError) naming both."""
+        m = self.manifest(operator)
+        mpath = self._dir(m.operator) / "manifest.json"
+        wpath = self._dir(m.operator) / m.weights
+        header, digest = inspect_checkpoint(wpath)
+        if m.weights_sha256 is None:
+            if mpath not in _WARNED:
+                _WARNED.add(mpath)
+                print(
+                    f"league-ms: warning: {mpath} has no weights_sha256 (an older league_ms "
+                    f"wrote it), so {m.weights} is unverified; pin it: "
+                    f'"weights_sha256": "{digest}"',
+                    file=sys.stderr,
+                )
+        elif digest != m.weights_sha256:
+            raise SkillLibraryError(
+                f"skill {m.operator}: {wpath} has sha256 {digest[:16]}..., but {mpath} was "
+                f"saved with {m.weights_sha256[:16]}...: not this skill's weights"
+            )
+        saved_for = header.extra.get("operator")
+        if saved_for is not None and saved_for != m.operator:
+            raise SkillLibraryError(
+                f"skill {m.operator}: {wpath} holds the weights of {saved_for} (its checkpoint "
+                f"header), not of {m.operator} ({mpath})"
+            )
+        layout = header.extra.get("observation")
+        if layout is not None and layout != m.observation.to_json():
+            try:
+                theirs: Any = ObservationLayout.from_json(layout)
+            except (LayoutError, TypeError, ValueError, KeyError):
+                theirs = layout
+            raise SkillLibraryError(
+                f"skill {m.operator}: {wpath} was saved for observation layout {theirs}, "
+                f"{mpath} says {m.observation}"
+            )
+        return m
+
     def load(
         self,
         operator: LiftedOperator | str,
@@ -222,7 +287,7 @@ class SkillLibrary:
         and when a LiftedOperator is given whose signature differs from the saved one.
         `layout=None` skips the check (inspection only).
         """
-        m = self.manifest(operator)
+        m = self.verify(operator)
         if layout is not None:
             diff = m.observation.mismatch(layout, ("in the library", "in the target"))
             if diff is not None:
@@ -249,15 +314,26 @@ class SkillLibrary:
             )
         learner_cls, cfg_cls = _ALGORITHMS[m.algorithm]
         cfg_fields = {k: tuple(v) if isinstance(v, list) else v for k, v in m.config.items()}
+        mpath = self._dir(m.operator) / "manifest.json"
         try:
             cfg = cfg_cls(**cfg_fields)
-        except TypeError as e:
+        except (TypeError, ValueError) as e:  # an unknown field, or one out of range
             raise SkillLibraryError(
-                f"skill {m.operator}: config does not fit {cfg_cls.__name__} ({e})"
+                f"skill {m.operator}: {mpath}: config does not fit {cfg_cls.__name__} ({e})"
             ) from e
         learner = learner_cls(m.observation.dim, m.act_dim, cfg, device)
-        state = load_checkpoint(
-            self._dir(m.operator) / m.weights, WEIGHTS_KIND, map_location=device
-        )
-        learner.load_state_dict(state["learner"])
+        wpath = self._dir(m.operator) / m.weights
+        state = load_checkpoint(wpath, WEIGHTS_KIND, map_location=device)
+        try:
+            learner.load_state_dict(state["learner"])
+        except (KeyError, RuntimeError, ValueError) as e:  # tensors of another shape or skill
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise SkillLibraryError(
+                f"skill {m.operator}: {wpath} does not fit the {m.algorithm} learner its "
+                f"manifest describes ({first})"
+            ) from e
         return LoadedSkill(m, learner)
+
+
+_WARNED: set[Path] = set()
+"""Manifests without a weights hash already warned about (once per process each)."""

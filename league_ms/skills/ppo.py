@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from league_ms.config import check_fields
 from league_ms.skills.networks import DiagGaussianActor, RunningMeanStd, ValueNet
 from league_ms.skills.training import (
     EpisodeTracker,
@@ -71,6 +72,21 @@ class PPOConfig:
     init_log_std: float = -0.5
     reward_scale: float = 1.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        # checked where the config is built (a YAML file, a manifest), before any work
+        check_fields(
+            self,
+            positive=("num_steps", "lr", "update_epochs", "num_minibatches", "clip_coef"),
+            non_negative=("ent_coef", "vf_coef", "seed"),
+            unit=("gamma", "gae_lambda"),
+            finite=("init_log_std",),
+            sizes=("hidden",),
+        )
+        check_fields(self, positive=("max_grad_norm", "target_kl", "reward_scale"))
+        for name in ("num_steps", "update_epochs", "num_minibatches"):
+            if not isinstance(getattr(self, name), int):
+                raise ValueError(f"{name} must be an integer, got {getattr(self, name)!r}")
 
 
 class Rollout(NamedTuple):

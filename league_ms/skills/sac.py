@@ -26,6 +26,7 @@ from typing import Any
 
 import torch
 
+from league_ms.config import check_fields
 from league_ms.skills.networks import QEnsemble, TanhGaussianActor
 from league_ms.skills.replay_buffer import ReplayBatch, ReplayBuffer
 from league_ms.skills.training import (
@@ -88,6 +89,26 @@ class SACConfig:
     `TrainResult.utd` reports the ratio achieved, in minibatch-of-`batch_size` units."""
     seed: int = 0
     """Seeds network init, the action noise and the env reset."""
+
+    def __post_init__(self) -> None:
+        # checked where the config is built (a YAML file, --set, a manifest), before any work
+        check_fields(
+            self,
+            positive=("num_critics", "batch_size", "actor_lr", "critic_lr", "alpha_lr"),
+            non_negative=("learning_starts", "updates_per_step", "max_updates_per_step", "seed"),
+            unit=("gamma",),
+            open_unit=("tau",),
+            finite=("target_entropy", "log_std_min", "log_std_max"),
+            sizes=("hidden",),
+        )
+        check_fields(self, positive=("init_alpha", "buffer_size", "train_freq"))
+        if not self.log_std_min < self.log_std_max:
+            raise ValueError(
+                f"log_std_min ({self.log_std_min}) must be below log_std_max ({self.log_std_max})"
+            )
+        for name in ("num_critics", "batch_size", "buffer_size", "train_freq", "learning_starts"):
+            if not isinstance(getattr(self, name), int):
+                raise ValueError(f"{name} must be an integer, got {getattr(self, name)!r}")
 
 
 class SAC:

@@ -8,6 +8,8 @@ from typing import Annotated, Literal
 
 import tyro
 
+from league_ms.cli import debugging
+
 
 @dataclass(frozen=True)
 class SweepConfig:
@@ -50,6 +52,8 @@ def sweep_main(cfg: SweepConfig) -> int:
         finally:
             backend.close()
     except SweepError as e:
+        if debugging():
+            raise
         print(f"league-ms sweep: error: {e}", file=sys.stderr)
         return 2
     print(
@@ -99,6 +103,8 @@ def report_main(cfg: ReportConfig) -> int:
             progress=cfg.progress,
         )
     except SweepError as e:
+        if debugging():
+            raise
         print(f"league-ms report: error: {e}", file=sys.stderr)
         return 2
     print(f"report: {report.markdown}")

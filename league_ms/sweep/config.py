@@ -164,7 +164,7 @@ def expand(spec: SweepSpec, resolve_task=None) -> list[RunSpec]:
         if name not in by_name:
             try:
                 by_name[name] = resolve_task(name)
-            except SystemExit as e:
+            except (SystemExit, ConfigError) as e:  # resolve_task: UnknownTaskError
                 raise SweepError(str(e)) from None
         return by_name[name]
 
