@@ -16,9 +16,11 @@ end in those envs, the others holding still (what an env with one row, or a rese
   object in the collision model, time parameterisation). The path is executed by driving the
   arm's joint targets of its envs alone, step by step, while every env stays in the 5-DoF
   control mode (so no control-mode switch touches the other envs). Before planning, an approach
-  opens the gripper (a Pull ends with the fingers round the handle) and a carry lifts the object
-  5 cm (a Pick ends with it barely off its support). Envs whose plan fails or ends off the goal
-  continue with the scripted primitive; `stats` counts both.
+  opens the gripper (a Pull ends with the fingers round the handle) and, from below the safe
+  height, rises 5 cm (a learned Pull ends 1 cm over the table at the drawer, a start the planner
+  times out in); a carry lifts the object 5 cm (a Pick ends with it barely off its support).
+  Envs whose plan fails or ends off the goal continue with the scripted primitive; `stats`
+  counts both.
 - `make_primitive(env, operator, mode)` builds the one the task declares (None where it declares
   none); `Primitives` keeps one per lifted operator and runs them as phases for a plan runner.
 """
@@ -37,14 +39,15 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
-from league_ms.envs.transitions import APPROACH_HEIGHT, TransitionGoal
+from league_ms.envs.transitions import APPROACH_HEIGHT, SAFE_HEIGHT, TransitionGoal
 
 PrimitiveMode = Literal["none", "scripted", "motion"]
 PRIMITIVE_MODES: tuple[str, ...] = ("none", "scripted", "motion")
 
 _ANY_YAW = 2 * math.pi
 LIFT = 0.05
-"""A carry first lifts the held object this far straight up (m)."""
+"""A carry first lifts the held object this far straight up (m); an approach that starts below
+SAFE_HEIGHT rises as far."""
 LIFT_STEPS = 12
 """...within at most this many control steps."""
 OPEN_STEPS = 8
@@ -249,6 +252,10 @@ class _MotionRun:
     stage: np.ndarray
     op_ids: torch.Tensor
     prep_steps: np.ndarray
+    lift_steps: np.ndarray
+    lift: np.ndarray
+    """The env lifts the TCP first (a carry always; an approach that starts below the safe
+    height, e.g. at a drawer handle)."""
     z0: np.ndarray
     opening: np.ndarray
     """The approach opens the gripper first (it holds it more closed than the goal's)."""
@@ -298,6 +305,8 @@ class MotionPrimitive:
                 np.zeros(n, dtype=np.int64),
                 torch.zeros(n, dtype=torch.long, device=dev),
                 np.zeros(n, dtype=np.int64),
+                np.zeros(n, dtype=np.int64),
+                np.zeros(n, dtype=bool),
                 np.zeros(n),
                 np.zeros(n, dtype=bool),
                 np.zeros(n),
@@ -336,13 +345,18 @@ class MotionPrimitive:
         r.reached &= ~mask
         r.stage[idx] = _PREP
         r.prep_steps[idx] = 0
+        r.lift_steps[idx] = 0
         s = env.step_state()
         r.z0[idx] = s.tcp[:, 2].cpu().numpy()[idx]
-        if not self._carry(env):
+        if self._carry(env):
+            r.lift[idx] = True
+            r.opening[idx] = False
+        else:
             grip = env.transition_goal(self.operator, _args(env, op_ids), self.height).grip
             hold = env.gripper_hold_action().cpu().numpy()
             r.grip[idx] = grip
             r.opening[idx] = hold[idx] < grip - 0.1
+            r.lift[idx] = r.z0[idx] < SAFE_HEIGHT
         self.stats.runs += len(idx)
         self._advance(env)
 
@@ -356,12 +370,12 @@ class MotionPrimitive:
         action[:, 4] = env.gripper_hold_action()
         prep = r.stage == _PREP
         if prep.any():
-            rows = torch.as_tensor(prep, device=dev)
-            if self._carry(env):
-                action[:, 2] = torch.where(rows, 0.25, 0.0)  # 2.5 cm per step at most
-            else:
+            opening = torch.as_tensor(prep & self._still_opening(r), device=dev)
+            lifting = torch.as_tensor(prep & ~self._still_opening(r) & r.lift, device=dev)
+            action[:, 2] = torch.where(lifting, 0.25, 0.0)  # 2.5 cm per step at most
+            if not self._carry(env):
                 grip = torch.as_tensor(r.grip, dtype=torch.float32, device=dev)
-                action[:, 4] = torch.where(rows, grip, action[:, 4])
+                action[:, 4] = torch.where(opening | lifting, grip, action[:, 4])
         moving = np.flatnonzero(r.stage == _MOVE)
         if len(moving):
             q = np.zeros((n, 7), dtype=np.float32)
@@ -382,7 +396,9 @@ class MotionPrimitive:
         dev = env.device
         self.stats.steps += int(r.active.sum())
         ended = torch.zeros_like(r.active)
-        r.prep_steps[r.stage == _PREP] += 1
+        prep = r.stage == _PREP
+        r.lift_steps[prep & ~self._still_opening(r) & r.lift] += 1
+        r.prep_steps[prep] += 1
         moving = np.flatnonzero(r.stage == _MOVE)
         if len(moving):
             self._check_moves(env, moving, ended)
@@ -409,11 +425,9 @@ class MotionPrimitive:
         r = self._run(env)
         prep = np.flatnonzero(r.stage == _PREP)
         if len(prep):
-            if self._carry(env):
-                z = env.step_state().tcp[:, 2].cpu().numpy()
-                ready = prep[(z[prep] >= r.z0[prep] + LIFT) | (r.prep_steps[prep] >= LIFT_STEPS)]
-            else:
-                ready = prep[~r.opening[prep] | (r.prep_steps[prep] >= OPEN_STEPS)]
+            z = env.step_state().tcp[:, 2].cpu().numpy()
+            lifted = ~r.lift | (z >= r.z0 + LIFT) | (r.lift_steps >= LIFT_STEPS)
+            ready = prep[~self._still_opening(r)[prep] & lifted[prep]]
             if len(ready):
                 self._submit(env, ready)
         waiting = np.flatnonzero(r.stage == _WAIT)
@@ -431,6 +445,11 @@ class MotionPrimitive:
                 r.stage[i] = _MOVE
             else:
                 self._fall_back(env, [i], result.status.value)
+
+    @staticmethod
+    def _still_opening(r: _MotionRun) -> np.ndarray:
+        """bool [N]: envs opening the gripper before anything else (first OPEN_STEPS steps)."""
+        return r.opening & (r.prep_steps < OPEN_STEPS)
 
     def _submit(self, env: Any, rows: np.ndarray) -> None:
         from league_ms.motion import ApproachRequest
