@@ -75,3 +75,80 @@ def test_overrides_and_round_trip() -> None:
     with pytest.raises(ConfigError, match="must be int"):
         apply_overrides(Outer(), {"steps": "x"})
     assert parse_config(dump_config(cfg), Outer) == cfg
+
+
+# ------------------------------------------------ learner and run configs are range-checked
+@pytest.mark.parametrize(
+    ("yaml_text", "line", "message"),
+    [
+        ("sac:\n  gamma: 7.5\n", 2, r"sac: gamma must be in \[0, 1\], got 7.5"),
+        ("sac:\n  hidden: [-1]\n", 2, r"sac: hidden must be a non-empty list of sizes >= 1"),
+        ("sac:\n  hidden: []\n", 2, r"sac: hidden must be a non-empty list"),
+        ("sac:\n  tau: 0.0\n", 2, r"sac: tau must be in \(0, 1\]"),
+        ("sac:\n  batch_size: 0\n", 2, r"sac: batch_size must be > 0"),
+        ("sac:\n  actor_lr: .nan\n", 2, r"sac: actor_lr must be > 0, got nan"),
+        ("sac:\n  init_alpha: -1.0\n", 2, r"sac: init_alpha must be > 0"),
+        ("sac:\n  log_std_min: 3.0\n", 2, r"sac: log_std_min \(3.0\) must be below"),
+        ("sac:\n  buffer_size: 0\n", 2, r"sac: buffer_size must be > 0"),
+        ("eval:\n  episodes: 0\n", 2, r"eval: episodes must be >= 1, got 0"),
+        ("eval:\n  every_rounds: -1\n", 2, r"eval: every_rounds must be >= 0"),
+        ("eval:\n  seed: -3\n", 2, r"eval: seed must be >= 0"),
+        ("curriculum:\n  workers: 0\n", 2, r"curriculum: workers must be >= 1"),
+        ("curriculum:\n  pool_size: 0\n", 2, r"curriculum: pool_size must be >= 1"),
+        ("curriculum:\n  converge_rounds: 0\n", 2, r"curriculum: converge_rounds must be >= 1"),
+        ("seed: -1\n", 1, r"LeagueConfig: seed must be >= 0"),
+    ],
+)
+def test_league_config_ranges_are_checked_at_load(tmp_path, yaml_text, line, message) -> None:
+    from league_ms.league.config import LeagueConfig
+
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml_text)
+    with pytest.raises(ConfigError, match=rf"run\.yaml:{line}: {message}"):
+        load_config(path, LeagueConfig)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"gamma": 1.5},
+        {"gae_lambda": -0.1},
+        {"lr": 0.0},
+        {"num_minibatches": 0},
+        {"update_epochs": 0},
+        {"clip_coef": 0.0},
+        {"hidden": (0,)},
+        {"target_kl": -1.0},
+        {"max_grad_norm": float("inf")},
+    ],
+)
+def test_ppo_config_ranges(change) -> None:
+    from league_ms.skills.ppo import PPOConfig
+
+    (name,) = change
+    with pytest.raises(ValueError, match=rf"{name} must be"):
+        PPOConfig(**change)
+
+
+def test_defaults_and_shipped_configs_are_valid() -> None:
+    from pathlib import Path
+
+    from league_ms.league.config import LeagueConfig
+    from league_ms.skills.ppo import PPOConfig
+    from league_ms.skills.sac import SACConfig
+
+    SACConfig(), PPOConfig(), LeagueConfig(), PPOConfig(target_kl=None)
+    root = Path(__file__).resolve().parents[1]
+    for path in sorted((root / "configs").glob("*.yaml")):
+        load_config(path, LeagueConfig)
+    for path in sorted((root / "skills").glob("*/config.yaml")):
+        load_config(path, LeagueConfig)
+
+
+def test_override_validation_names_the_key_and_value() -> None:
+    from league_ms.league.config import LeagueConfig
+
+    with pytest.raises(ConfigError, match=r"--set: sac.gamma=7.5: gamma must be in \[0, 1\]"):
+        apply_overrides(LeagueConfig(), {"sac.gamma": 7.5}, "--set")
+    with pytest.raises(ConfigError, match=r"'workers' is a single value, not a section"):
+        apply_overrides(LeagueConfig(), {"curriculum.workers.x": 1}, "--set")

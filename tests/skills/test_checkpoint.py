@@ -101,3 +101,36 @@ def test_payload_with_arbitrary_objects_is_not_unpickled(tmp_path: Path) -> None
     path = save_checkpoint(tmp_path / "d.ckpt", {"obj": _Custom()}, kind="test")
     with pytest.raises(CheckpointCorruptError, match="cannot be unpickled"):
         load_checkpoint(path)
+
+
+# ------------------------------------------------ header fields and file modes (issue 17)
+def test_header_fields_travel_with_the_file_and_cannot_replace_the_formats(tmp_path: Path):
+    from league_ms.skills.checkpoint import inspect_checkpoint
+
+    path = save_checkpoint(tmp_path / "w.ckpt", _payload(), "skill-weights", {"operator": "Pick"})
+    header, digest = inspect_checkpoint(path)
+    assert header.extra == {"operator": "Pick"} and header.kind == "skill-weights"
+    import hashlib
+
+    assert digest == hashlib.sha256(path.read_bytes()).hexdigest()
+    with pytest.raises(CheckpointError, match=r"\['sha256'\] are the format's own"):
+        save_checkpoint(tmp_path / "x.ckpt", _payload(), "k", {"sha256": "forged"})
+    assert not (tmp_path / "x.ckpt").exists()
+
+
+@pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o027, 0o640), (0o077, 0o600)])
+def test_atomic_writes_honour_the_umask(tmp_path: Path, umask: int, mode: int) -> None:
+    """mkstemp makes 0600 files whatever the umask; a shared skill library must be readable."""
+    import os
+
+    from league_ms.skills.checkpoint import atomic_write_text
+
+    old = os.umask(umask)
+    try:
+        text = atomic_write_text(tmp_path / "manifest.json", "{}\n")
+        ckpt = save_checkpoint(tmp_path / "w.ckpt", _payload(), "k")
+    finally:
+        os.umask(old)
+    assert text.stat().st_mode & 0o777 == mode
+    assert ckpt.stat().st_mode & 0o777 == mode
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["manifest.json", "w.ckpt"]  # no .tmp

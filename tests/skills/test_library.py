@@ -146,3 +146,99 @@ def test_saving_again_replaces_the_skill_and_its_weights(tmp_path: Path) -> None
     assert torch.equal(skill.act(obs), second.act(obs, deterministic=True))
     with pytest.raises(SkillLibraryError, match="cannot save a str"):
         lib.save(PICK, "not a learner", LAYOUT, task="T")  # type: ignore[arg-type]
+
+
+# ------------------------------------------------ weights tied to their manifest (issue 17)
+PLACE = LiftedOperator("Place", (X,), {LiftedAtom(HOLDING, (X,))}, {HANDEMPTY}, set())
+
+
+def _untrained_sac(seed: int) -> SAC:
+    return SAC(4, 2, SACConfig(hidden=(8,), seed=seed))
+
+
+def _two_skills(tmp_path: Path) -> SkillLibrary:
+    lib = SkillLibrary(tmp_path / "skills")
+    lib.save(PICK, _untrained_sac(0), LAYOUT, task="T")
+    lib.save(PLACE, _untrained_sac(1), LAYOUT, task="T")
+    return lib
+
+
+def test_manifest_records_the_weights_sha256_and_the_header_repeats_the_skill(tmp_path):
+    import hashlib
+
+    from league_ms.skills.checkpoint import read_header
+
+    lib = _two_skills(tmp_path)
+    m = lib.manifest("Pick")
+    weights = tmp_path / "skills" / "Pick" / m.weights
+    assert m.weights_sha256 == hashlib.sha256(weights.read_bytes()).hexdigest()
+    header = read_header(weights)
+    assert header.extra == {"operator": "Pick", "observation": LAYOUT.to_json()}
+    assert lib.verify("Pick") == m
+
+
+def test_another_skills_weights_under_this_name_are_refused_naming_both(tmp_path):
+    """Place's weights saved under Pick's name used to load silently (same layout, same dims)."""
+    lib = _two_skills(tmp_path)
+    pick, place = lib.manifest("Pick"), lib.manifest("Place")
+    folder = tmp_path / "skills"
+    (folder / "Pick" / pick.weights).write_bytes((folder / "Place" / place.weights).read_bytes())
+    with pytest.raises(SkillLibraryError, match=r"skill Pick: .*sha256 .* not this skill's"):
+        lib.load(PICK, LAYOUT)
+    # a manifest edited to match the moved file: the file's header still says Place
+    data = json.loads((folder / "Pick" / "manifest.json").read_text())
+    data["weights_sha256"] = place.weights_sha256
+    (folder / "Pick" / "manifest.json").write_text(json.dumps(data))
+    with pytest.raises(SkillLibraryError, match=r"holds the weights of Place .* not of Pick"):
+        lib.load(PICK, LAYOUT)
+
+
+def test_weights_saved_for_another_layout_are_refused(tmp_path):
+    lib = SkillLibrary(tmp_path / "skills")
+    other = ObservationLayout.of([("robot.tcp_pos", 2), ("?object.rel_tcp", 2)])
+    lib.save(PICK, _untrained_sac(0), other, task="T")
+    m = lib.manifest("Pick")
+    path = tmp_path / "skills" / "Pick" / "manifest.json"
+    data = json.loads(path.read_text())
+    data["observation"] = LAYOUT.to_json()  # the manifest claims the layout the target has
+    path.write_text(json.dumps(data))
+    with pytest.raises(SkillLibraryError, match=r"saved for observation layout .*rel_tcp"):
+        lib.load(PICK, LAYOUT)
+    assert m.observation == other
+
+
+def test_a_manifest_without_sha256_loads_with_one_warning_line(tmp_path, capsys):
+    import hashlib
+
+    lib = _two_skills(tmp_path)
+    path = tmp_path / "skills" / "Pick" / "manifest.json"
+    data = json.loads(path.read_text())
+    del data["weights_sha256"]
+    path.write_text(json.dumps(data))
+    lib.load(PICK, LAYOUT)
+    lib.load(PICK, LAYOUT)  # once per manifest and process
+    err = capsys.readouterr().err
+    digest = hashlib.sha256((path.parent / data["weights"]).read_bytes()).hexdigest()
+    assert err.count("\n") == 1 and "has no weights_sha256" in err
+    assert f'"weights_sha256": "{digest}"' in err  # what to pin it with
+
+
+def test_a_manifest_config_out_of_range_is_a_library_error(tmp_path):
+    lib = _two_skills(tmp_path)
+    path = tmp_path / "skills" / "Pick" / "manifest.json"
+    data = json.loads(path.read_text())
+    data["config"]["gamma"] = 7.5
+    path.write_text(json.dumps(data))
+    with pytest.raises(SkillLibraryError, match=r"manifest.json: config does not fit .*gamma"):
+        lib.load(PICK, LAYOUT)
+
+
+@pytest.mark.parametrize("library", ["stack_at_target", "peg_in_hole"])
+def test_shipped_libraries_verify_without_a_warning(library, capsys):
+    lib = SkillLibrary(Path(__file__).resolve().parents[2] / "skills" / library)
+    assert lib.names()
+    for name in lib.names():
+        m = lib.verify(name)
+        assert m.weights_sha256 is not None
+        lib.load(name, None)
+    assert capsys.readouterr().err == ""
