@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import heapq
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -178,25 +177,6 @@ class SearchTask:
             negative_goal=mask(neg_goal),
         )
 
-    def atoms(self, state: int) -> frozenset[GroundAtom]:
-        """The tracked atoms that hold in a state bitmask."""
-        return frozenset(a for i, a in enumerate(self.facts) if state >> i & 1)
-
-    def is_goal(self, state: int) -> bool:
-        return state & self.goal == self.goal and not state & self.negative_goal
-
-    def applicable(self, state: int, i: int) -> bool:
-        p = self.pre[i]
-        return state & p == p and not (self.neg and state & self.neg[i])
-
-    def successors(self, state: int) -> list[tuple[int, int]]:
-        """(operator index, next state) for every applicable operator, in operator order."""
-        out = []
-        for i in range(len(self.pre)):
-            if self.applicable(state, i):
-                out.append((i, (state & self.keep[i]) | self.add[i]))
-        return out
-
 
 def _unreachable_reason(atom: GroundAtom, achievable: bool) -> str:
     if achievable:
@@ -342,36 +322,50 @@ def _initial_h(h: StateHeuristic, task: SearchTask) -> float:
     return h0
 
 
-def astar_search(
+Priority = Callable[[int, float], tuple[float, ...]]
+"""(g, h) -> the heap key of a node (before its tie-breaking counter): what a search orders by."""
+
+
+def best_first_search(
     task: SearchTask,
-    heuristic: HeuristicFactory = h_max,
+    priority: Priority,
+    heuristic: HeuristicFactory | None = None,
     *,
+    goal_at_generation: bool = False,
+    reopen: bool = False,
     node_limit: int | None = None,
     time_limit: float | None = None,
     memory_limit: float | None = None,
 ) -> SearchResult:
-    """A* with unit costs; optimal with an admissible heuristic (h_max).
+    """The one search loop: pop the node of least `priority(g, h)` (ties: first pushed), expand
+    it, push its successors; the searches below differ only in their arguments.
 
-    The goal test happens at expansion (required for optimality); a state reached again with a
-    smaller g is re-opened, so inconsistent heuristics such as h_add still give valid plans.
+    `goal_at_generation` tests the goal when a state is generated (greedy and blind search gain
+    nothing from waiting) instead of when it is expanded (what A*'s optimality needs). With
+    `reopen` a state reached again with a smaller g is pushed again (so an inconsistent
+    heuristic still gives valid plans); without, each state is generated once. A state whose
+    heuristic is infinite (a relaxed dead end) is never pushed.
     """
     start = time.perf_counter()
     limits = Limits(node_limit, time_limit, memory_limit, start)
-    h = heuristic(task)
     init, goal, ngoal = task.init, task.goal, task.negative_goal
     ops = _successor_table(task)
-    h0 = _initial_h(h, task)
+    if goal_at_generation and init & goal == goal and not init & ngoal:
+        return _result(task, [], 0, 0, start)
+    h = heuristic(task) if heuristic is not None else None
+    h0 = _initial_h(h, task) if h is not None else 0.0
     best_g: dict[int, int] = {init: 0}
     h_cache: dict[int, float] = {init: h0}
     parent: dict[int, tuple[int, int]] = {}
-    heap: list[tuple[float, float, int, int, int]] = [(h0, h0, 0, 0, init)]
+    heap: list[tuple] = [(*priority(0, h0), 0, 0, init)]
     counter = 1
     expanded = generated = 0
     while heap:
-        _, _, _, g, s = heapq.heappop(heap)
-        if g > best_g[s]:
+        node = heapq.heappop(heap)
+        g, s = node[-2], node[-1]
+        if reopen and g > best_g[s]:
             continue
-        if s & goal == goal and not s & ngoal:
+        if not goal_at_generation and s & goal == goal and not s & ngoal:
             return _result(task, _extract_plan(task, parent, s), expanded, generated, start)
         limits.check(expanded, generated)
         expanded += 1
@@ -381,19 +375,52 @@ def astar_search(
                 continue
             t = (s & k) | a
             generated += 1
-            if ng >= best_g.get(t, INF):
+            if reopen:
+                if ng >= best_g.get(t, INF):
+                    continue
+            elif t in best_g:
                 continue
-            ht = h_cache.get(t)
-            if ht is None:
-                ht = h(t)
-                h_cache[t] = ht
-            if ht == INF:
-                continue
-            best_g[t] = ng
-            parent[t] = (s, i)
-            heapq.heappush(heap, (ng + ht, ht, counter, ng, t))
+            else:
+                best_g[t] = ng
+                parent[t] = (s, i)
+                if goal_at_generation and t & goal == goal and not t & ngoal:
+                    return _result(task, _extract_plan(task, parent, t), expanded, generated, start)
+            ht = 0.0
+            if h is not None:
+                ht = h_cache.get(t) if reopen else None
+                if ht is None:
+                    ht = h(t)
+                    if reopen:
+                        h_cache[t] = ht
+                if ht == INF:
+                    continue
+            if reopen:
+                best_g[t] = ng
+                parent[t] = (s, i)
+            heapq.heappush(heap, (*priority(ng, ht), counter, ng, t))
             counter += 1
     raise _exhausted(expanded, generated)
+
+
+def astar_search(
+    task: SearchTask,
+    heuristic: HeuristicFactory = h_max,
+    *,
+    node_limit: int | None = None,
+    time_limit: float | None = None,
+    memory_limit: float | None = None,
+) -> SearchResult:
+    """A* with unit costs, by f = g + h then h; optimal with an admissible heuristic (h_max).
+    The goal test happens at expansion; states reached with a smaller g are re-opened."""
+    return best_first_search(
+        task,
+        lambda g, h: (g + h, h),
+        heuristic,
+        reopen=True,
+        node_limit=node_limit,
+        time_limit=time_limit,
+        memory_limit=memory_limit,
+    )
 
 
 def gbfs_search(
@@ -404,45 +431,16 @@ def gbfs_search(
     time_limit: float | None = None,
     memory_limit: float | None = None,
 ) -> SearchResult:
-    """Greedy best-first search on h alone: fast, plans not necessarily shortest.
-
-    Goal test at generation (a greedy search gains nothing from waiting); each state is
-    evaluated once.
-    """
-    start = time.perf_counter()
-    limits = Limits(node_limit, time_limit, memory_limit, start)
-    h = heuristic(task)
-    init, goal, ngoal = task.init, task.goal, task.negative_goal
-    ops = _successor_table(task)
-    if init & goal == goal and not init & ngoal:
-        return _result(task, [], 0, 0, start)
-    h0 = _initial_h(h, task)
-    parent: dict[int, tuple[int, int]] = {}
-    seen = {init}
-    heap: list[tuple[float, int, int]] = [(h0, 0, init)]
-    counter = 1
-    expanded = generated = 0
-    while heap:
-        _, _, s = heapq.heappop(heap)
-        limits.check(expanded, generated)
-        expanded += 1
-        for i, p, m, k, a in ops:
-            if s & m != p:  # all of PRE and none of the negative preconditions
-                continue
-            t = (s & k) | a
-            generated += 1
-            if t in seen:
-                continue
-            seen.add(t)
-            parent[t] = (s, i)
-            if t & goal == goal and not t & ngoal:
-                return _result(task, _extract_plan(task, parent, t), expanded, generated, start)
-            ht = h(t)
-            if ht == INF:
-                continue
-            heapq.heappush(heap, (ht, counter, t))
-            counter += 1
-    raise _exhausted(expanded, generated)
+    """Greedy best-first search on h alone: fast, plans not necessarily shortest."""
+    return best_first_search(
+        task,
+        lambda g, h: (h,),
+        heuristic,
+        goal_at_generation=True,
+        node_limit=node_limit,
+        time_limit=time_limit,
+        memory_limit=memory_limit,
+    )
 
 
 def breadth_first_search(
@@ -452,34 +450,16 @@ def breadth_first_search(
     time_limit: float | None = None,
     memory_limit: float | None = None,
 ) -> SearchResult:
-    """Blind breadth-first search: shortest plans, the reference for A*'s optimality tests."""
-    start = time.perf_counter()
-    limits = Limits(node_limit, time_limit, memory_limit, start)
-    init, goal, ngoal = task.init, task.goal, task.negative_goal
-    ops = _successor_table(task)
-    if init & goal == goal and not init & ngoal:
-        return _result(task, [], 0, 0, start)
-    parent: dict[int, tuple[int, int]] = {}
-    seen = {init}
-    queue = deque([init])
-    expanded = generated = 0
-    while queue:
-        s = queue.popleft()
-        limits.check(expanded, generated)
-        expanded += 1
-        for i, p, m, k, a in ops:
-            if s & m != p:  # all of PRE and none of the negative preconditions
-                continue
-            t = (s & k) | a
-            generated += 1
-            if t in seen:
-                continue
-            seen.add(t)
-            parent[t] = (s, i)
-            if t & goal == goal and not t & ngoal:
-                return _result(task, _extract_plan(task, parent, t), expanded, generated, start)
-            queue.append(t)
-    raise _exhausted(expanded, generated)
+    """Blind breadth-first search (by g, first in first out): shortest plans, the reference for
+    A*'s optimality tests."""
+    return best_first_search(
+        task,
+        lambda g, h: (g,),
+        goal_at_generation=True,
+        node_limit=node_limit,
+        time_limit=time_limit,
+        memory_limit=memory_limit,
+    )
 
 
 def _successor_table(task: SearchTask) -> tuple[tuple[int, int, int, int, int], ...]:

@@ -11,7 +11,7 @@ classifier is evaluated.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -490,6 +490,3 @@ class Task:
         return self.goal <= atoms and not any(  # type: ignore[operator]
             a in atoms for a in self.negative_goal
         )
-
-    def sorted_objects(self) -> Iterator[Object]:
-        return iter(sorted(self.objects))
