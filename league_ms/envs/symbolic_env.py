@@ -402,7 +402,9 @@ class SymbolicTaskMixin:
         self._cache_version += 1
 
     def current_atoms(self) -> torch.Tensor:
-        """bool [N, n_atoms] ground atoms of the current state (columns: self.atom_index)."""
+        """PARSE (paper Eq. 1), batched: bool [N, n_atoms], the ground atoms of every env's
+        current state (columns: self.atom_index), one classifier call per predicate, computed
+        at most once per step (league_ms.symbolic.parse.parse_per_atom is its test oracle)."""
         if self._atoms_cache is not None and self._atoms_cache[0] == self._cache_version:
             return self._atoms_cache[1]
         s = self.step_state()
@@ -607,7 +609,7 @@ class SymbolicTaskMixin:
 def _classify_one(
     predicate: str, env: SymbolicTaskMixin, objects: Sequence[Object]
 ) -> torch.Tensor:
-    """Predicate.classifier for symbolic `parse()`: one ground atom, all envs -> bool [N]."""
+    """Predicate.classifier for `parse_per_atom`: one ground atom, all envs -> bool [N]."""
     s = env.step_state()
     args = [torch.tensor([[env.object_index[o.name]]], device=env.device) for o in objects]
     out = getattr(env, env._classifier_methods[predicate])(s, *args)

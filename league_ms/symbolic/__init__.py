@@ -5,7 +5,7 @@ torch is imported only inside the batched PARSE and the classifiers, so the plan
 """
 
 from league_ms.symbolic.grounding import bindings, ground
-from league_ms.symbolic.parse import AtomIndex, parse
+from league_ms.symbolic.parse import AtomIndex, parse_per_atom
 from league_ms.symbolic.structs import (
     EitherType,
     GroundAtom,
@@ -35,7 +35,7 @@ __all__ = [
     "Variable",
     "bindings",
     "ground",
-    "parse",
+    "parse_per_atom",
 ]
 
 # Planner entry points (appended): PDDL I/O and search, pure Python like the rest.

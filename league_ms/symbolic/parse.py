@@ -1,9 +1,12 @@
-"""PARSE (paper Eq. 1), batched: evaluate every predicate on every type-consistent object tuple.
+"""The ground atoms of a task in column order (`AtomIndex`), and a per-atom reference PARSE.
 
-    x_Psi = { psi(o_1..o_m) : c_psi(x, o_1..o_m) = True }
+    x_Psi = { psi(o_1..o_m) : c_psi(x, o_1..o_m) = True }      (paper Eq. 1)
 
-One call evaluates all envs at once: the result is a bool tensor [num_envs, n_ground_atoms] whose
-columns follow `AtomIndex.atoms`; `AtomIndex.row_to_atoms` turns one env's row into a frozenset.
+PARSE itself is `SymbolicTaskMixin.current_atoms()` (league_ms.envs.symbolic_env): once per step,
+one classifier call per predicate for all its ground atoms and all envs, a bool tensor
+[num_envs, n_atoms] in `AtomIndex` column order; `AtomIndex.row_to_atoms` turns one env's row
+into a frozenset. `parse_per_atom` evaluates the same atoms one by one through
+`Predicate.holds`: the slow, obviously correct oracle the tests hold the batched PARSE to.
 """
 
 from __future__ import annotations
@@ -67,16 +70,14 @@ class AtomIndex:
         return self.atoms_to_row(atoms)
 
 
-def parse(
+def parse_per_atom(
     state: Any,
     objects: Collection[Object],
     predicates: Sequence[Predicate],
     index: AtomIndex | None = None,
 ) -> tuple[torch.Tensor, AtomIndex]:
-    """Evaluate all ground atoms on a batched state: (bool [num_envs, n_atoms], AtomIndex).
-
-    Pass a prebuilt `index` to skip re-enumerating the atoms on every step.
-    """
+    """Evaluate every ground atom on a batched state, one at a time through its predicate's
+    classifier: (bool [num_envs, n_atoms], AtomIndex). The reference for the batched PARSE."""
     import torch
 
     index = index or AtomIndex.build(objects, predicates)

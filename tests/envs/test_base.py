@@ -18,7 +18,7 @@ from league_ms.envs.base import (
     task_progress,
 )
 from league_ms.envs.grasp import GraspDetector
-from league_ms.symbolic.parse import parse
+from league_ms.symbolic.parse import parse_per_atom
 from tasks.stack_at_target import PDDL_DIR, StackAtTargetEnv
 
 
@@ -45,7 +45,7 @@ def test_evaluate_atoms_equal_symbolic_parse(env) -> None:
     u = env.unwrapped
     for seed in range(3):
         _, info = env.reset(seed=seed)
-        atoms, index = parse(u, u.objects, u.predicates, u.atom_index)
+        atoms, index = parse_per_atom(u, u.objects, u.predicates, u.atom_index)
         assert index is u.atom_index
         assert torch.equal(info["atoms"], atoms)
         assert info["atoms"].shape == (1, len(u.atom_index))
@@ -58,7 +58,7 @@ def test_atoms_track_a_grasp(env) -> None:
     pick = u.oracle_plan(0)[0]
     assert str(pick) == "Pick(cube1, table)"
     info = _scripted_steps(env, pick, 40)
-    atoms, _ = parse(u, u.objects, u.predicates, u.atom_index)
+    atoms, _ = parse_per_atom(u, u.objects, u.predicates, u.atom_index)
     assert torch.equal(info["atoms"], atoms)
     state = {str(a) for a in u.symbolic_state(0)}
     assert "Holding(cube1)" in state and "HandEmpty()" not in state

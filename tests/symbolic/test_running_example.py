@@ -21,7 +21,7 @@ from league_ms.symbolic import (
     Type,
     Variable,
     ground,
-    parse,
+    parse_per_atom,
 )
 from league_ms.symbolic.pddl import parse_domain
 from league_ms.symbolic.search import PlanningFailure, plan_task
@@ -115,7 +115,7 @@ def fake_state(pos: list[list[float]], grasped: list[bool]) -> dict:
 
 def test_parse_gives_the_papers_initial_state_and_the_plan_is_pick_insert():
     state = fake_state([[0.0, 0.1, 0.02]], [False])
-    atoms, index = parse(state, OBJECTS, PREDICATES)
+    atoms, index = parse_per_atom(state, OBJECTS, PREDICATES)
     assert atoms.shape == (1, len(index)) and atoms.dtype == torch.bool
     init = index.row_to_atoms(atoms[0])
     assert init == {HandEmpty(), IsClear(hole1), OnTable(peg1)}
@@ -136,7 +136,7 @@ def test_batched_parse_returns_one_correct_row_per_env():
         [[0.0, 0.1, 0.02], [0.0, 0.1, 0.2], [0.3, 0.0, 0.02], [0.0, 0.1, 0.2]],
         [False, True, False, False],
     )
-    atoms, index = parse(state, OBJECTS, PREDICATES)
+    atoms, index = parse_per_atom(state, OBJECTS, PREDICATES)
     assert atoms.shape == (4, 5)
     rows = [index.row_to_atoms(atoms[i]) for i in range(4)]
     assert rows[0] == {HandEmpty(), IsClear(hole1), OnTable(peg1)}

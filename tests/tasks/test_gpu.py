@@ -11,7 +11,7 @@ import torch
 
 import tasks  # noqa: F401  (registers the envs)
 from league_ms.envs.scripted import execute_plan
-from league_ms.symbolic.parse import parse
+from league_ms.symbolic.parse import parse_per_atom
 
 pytestmark = pytest.mark.gpu
 NUM_ENVS = 4
@@ -40,7 +40,7 @@ def test_batched_envs_step_and_parse(env_id: str) -> None:
         for _ in range(10):
             obs, reward, _, _, info = env.step(env.action_space.sample())
         assert reward.shape == (NUM_ENVS,) and torch.all((reward >= 0) & (reward <= 1))
-        atoms, _ = parse(u, u.objects, u.predicates, u.atom_index)
+        atoms, _ = parse_per_atom(u, u.objects, u.predicates, u.atom_index)
         assert torch.equal(info["atoms"], atoms)
         # per-env determinism: env i's layout depends only on its seed, not on its batch
         env.reset(seed=[10, 11, 12, 13])
