@@ -7,7 +7,7 @@ execution:
   horizon: 60            # H: policy steps per skill
   on_failure: end        # end the episode at the first failed skill (the paper's curriculum)
   verify: full           # F(x_{l-1}, w) subset of PARSE(x*)
-  approach: motion       # transition primitive: motion (OMPL, scripted fallback) | scripted | none
+  approach: scripted       # real loop: OMPL handovers failed its 7.5 rad/s^2 acceleration check
   approach_height: 0.04
 curriculum:
   episodes_per_round: 4  # N

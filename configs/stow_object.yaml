@@ -5,7 +5,7 @@ execution:
   horizon: 80
   on_failure: end
   verify: full
-  approach: motion       # transition primitive: motion (OMPL, scripted fallback) | scripted | none
+  approach: scripted       # real loop: OMPL handovers failed its 7.5 rad/s^2 acceleration check
   approach_height: 0.04
 curriculum:
   episodes_per_round: 4

@@ -105,16 +105,11 @@ def bench_task(task: str, cfg: BenchMotionConfig, progress: Progress | None = No
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401 (registers ManiSkill's tasks)
 
-    from league_ms.motion import (
-        ApproachConfig,
-        CollisionChecker,
-        PlannerConfig,
-        approach_requests,
-        execute_approaches,
-        load_panda_model,
-        plan_approach,
-        seed_ompl,
-    )
+    from league_ms.motion.approach import ApproachConfig, plan_approach
+    from league_ms.motion.collision import CollisionChecker
+    from league_ms.motion.planner import PlannerConfig, seed_ompl
+    from league_ms.motion.primitive import approach_requests, execute_approaches
+    from league_ms.motion.robot_model import load_panda_model
 
     _register_league_tasks()
     seed_ompl(cfg.seed)
@@ -183,7 +178,7 @@ def main(cfg: BenchMotionConfig) -> list[dict]:
     """Run the benchmark; print a table, optionally write it as markdown, return the rows."""
     if cfg.scenes < 1:
         raise ValueError(f"scenes must be >= 1, got {cfg.scenes}")
-    from league_ms.motion import PlannerConfig
+    from league_ms.motion.planner import PlannerConfig
 
     PlannerConfig(cfg.planner, time_limit=cfg.time_limit)  # validates the planner name early
     t0 = time.perf_counter()

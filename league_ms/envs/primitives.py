@@ -286,7 +286,7 @@ class MotionPrimitive:
         fallback: ScriptedPrimitive | None = None,
         ignore: Collection[str] = (),
     ) -> None:
-        from league_ms.motion import ApproachConfig, PlanningPool
+        from league_ms.motion.approach import ApproachConfig, PlanningPool
 
         self.operator, self.height = operator, height
         self.config = ApproachConfig(height=height, yaw_symmetry=1)
@@ -452,7 +452,7 @@ class MotionPrimitive:
         return r.opening & (r.prep_steps < OPEN_STEPS)
 
     def _submit(self, env: Any, rows: np.ndarray) -> None:
-        from league_ms.motion import ApproachRequest
+        from league_ms.motion.approach import ApproachRequest
         from league_ms.motion.scene_model import snapshot_scene
 
         r = self._run(env)

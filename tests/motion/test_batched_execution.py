@@ -16,17 +16,11 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from league_ms.motion import (
-    ApproachConfig,
-    ApproachRequest,
-    MotionError,
-    MotionStatus,
-    execute_approaches,
-    load_panda_model,
-    plan_approach,
-)
+from league_ms.motion.approach import ApproachConfig, ApproachRequest, plan_approach
 from league_ms.motion.ik import approach_pose
-from league_ms.motion.robot_model import ARM_JOINTS, FINGER_JOINTS
+from league_ms.motion.primitive import execute_approaches
+from league_ms.motion.result import MotionError, MotionStatus
+from league_ms.motion.robot_model import ARM_JOINTS, FINGER_JOINTS, load_panda_model
 from tests.motion.scenes import OPEN, REST_Q, TABLE, snapshot
 
 ROBOT = load_panda_model()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from league_ms.bench.motion import COLUMNS, BenchMotionConfig, main
-from league_ms.motion import MotionError
+from league_ms.motion.result import MotionError
 
 
 def test_bench_motion_runs_and_writes_markdown(tmp_path):

@@ -7,13 +7,11 @@ import mani_skill.envs  # noqa: F401 (registers StackCube-v1)
 import numpy as np
 import pytest
 
-from league_ms.motion import (
-    ApproachPrimitive,
-    CollisionChecker,
-    MotionStatus,
-    load_panda_model,
-    snapshot_scene,
-)
+from league_ms.motion.collision import CollisionChecker
+from league_ms.motion.primitive import ApproachPrimitive
+from league_ms.motion.result import MotionStatus
+from league_ms.motion.robot_model import load_panda_model
+from league_ms.motion.scene_model import snapshot_scene
 
 
 @pytest.mark.gpu

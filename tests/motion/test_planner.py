@@ -7,23 +7,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from league_ms.motion import (
+from league_ms.motion.approach import (
     ApproachConfig,
     ApproachRequest,
-    CollisionChecker,
-    IKConfig,
-    MotionError,
-    MotionStatus,
-    PlannerConfig,
-    approach_pose,
-    load_panda_model,
     plan_approach,
     plan_approaches,
-    plan_joint_path,
-    pose_error,
-    solve_ik,
 )
-from league_ms.motion.ik import ik_seeds, object_yaw
+from league_ms.motion.collision import CollisionChecker
+from league_ms.motion.ik import IKConfig, approach_pose, ik_seeds, object_yaw, pose_error, solve_ik
+from league_ms.motion.planner import PlannerConfig, plan_joint_path
+from league_ms.motion.result import MotionError, MotionStatus
+from league_ms.motion.robot_model import load_panda_model
 from tests.motion.scenes import OPEN, REST_Q, TABLE, box, snapshot
 
 ROBOT = load_panda_model()

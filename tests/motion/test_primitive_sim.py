@@ -13,18 +13,12 @@ import numpy as np
 import pytest
 import torch
 
-from league_ms.motion import (
-    ApproachConfig,
-    ApproachPrimitive,
-    CollisionChecker,
-    MotionStatus,
-    approach_requests,
-    execute_approaches,
-    load_panda_model,
-    plan_approach,
-    snapshot_scene,
-)
-from league_ms.motion.scene_model import pose_to_matrix
+from league_ms.motion.approach import ApproachConfig, plan_approach
+from league_ms.motion.collision import CollisionChecker
+from league_ms.motion.primitive import ApproachPrimitive, approach_requests, execute_approaches
+from league_ms.motion.result import MotionStatus
+from league_ms.motion.robot_model import load_panda_model
+from league_ms.motion.scene_model import pose_to_matrix, snapshot_scene
 from tests.motion import drawer_scene
 
 POS_TOL, ANGLE_TOL = 0.005, 3.0

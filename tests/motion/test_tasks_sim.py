@@ -12,7 +12,8 @@ import torch
 
 import tasks.stack_at_target  # registers StackAtTarget-v0
 import tasks.stow_hammer  # noqa: F401 (registers StowHammer-v0)
-from league_ms.motion import ApproachConfig, ApproachPrimitive
+from league_ms.motion.approach import ApproachConfig
+from league_ms.motion.primitive import ApproachPrimitive
 from tests.motion.test_primitive_sim import _check_approach
 
 
