@@ -38,6 +38,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "tensorboard_main",
         "export runs' metrics to TensorBoard",
     ),
+    "compare": (
+        "league_ms.league.compare",
+        "CompareConfig",
+        "compare_main",
+        "runs' evaluated progress vs env steps in one plot",
+    ),
 }
 BENCH: dict[str, tuple[str, str, str, str]] = {
     "plan": (
@@ -60,6 +66,12 @@ BENCH: dict[str, tuple[str, str, str, str]] = {
         "BenchPerceptionConfig",
         "main",
         "AprilTag detection time and pose error",
+    ),
+    "primitives": (
+        "league_ms.bench.primitives",
+        "BenchPrimitivesConfig",
+        "main",
+        "every operator's transition primitive: reach, end error, OMPL share, time",
     ),
 }
 
