@@ -23,7 +23,9 @@ import torch
 import tyro
 
 from league_ms.envs import control
-from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig, SkillObservation, make_task_env
+from league_ms.envs.extract import SkillObservation
+from league_ms.envs.factory import make_task_env
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import StartStatePool
 from league_ms.league.evaluation import evaluate_goal
 from league_ms.league.execution import ExecutionConfig, make_primitives, try_solve_task

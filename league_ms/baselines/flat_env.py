@@ -35,7 +35,8 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
-from league_ms.envs.skill_env import REL_TCP, ROBOT_SEGMENTS, SkillEnvConfig, SkillObservation
+from league_ms.envs.extract import REL_TCP, ROBOT_SEGMENTS, SkillObservation
+from league_ms.envs.skill_env import SkillEnvConfig
 from league_ms.league.evaluation import GoalEvaluation
 from league_ms.skills.layout import ObservationLayout
 from league_ms.skills.vec_env import StepResult

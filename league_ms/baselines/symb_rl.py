@@ -34,7 +34,7 @@ def evaluate_skills(
     run: RunDir, cfg: LeagueConfig, goals: Sequence[str], episodes: int, seed: int
 ) -> list[GoalEvaluation]:
     """The run's skills/ library (scripted stand-ins where the config has them) on each goal."""
-    from league_ms.envs.skill_env import SkillObservation
+    from league_ms.envs.extract import SkillObservation
     from league_ms.league.curriculum import make_execution_env
     from league_ms.league.skills import LearnedSkill, ScriptedSkill
     from league_ms.skills.library import SkillLibrary

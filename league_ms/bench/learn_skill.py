@@ -26,15 +26,9 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from league_ms.envs.factory import SkillEnvSpec, make_skill_vec_env, make_task_env
 from league_ms.envs.primitives import make_primitive
-from league_ms.envs.skill_env import (
-    ApproachMode,
-    SkillEnv,
-    SkillEnvConfig,
-    SkillEnvSpec,
-    make_skill_vec_env,
-    make_task_env,
-)
+from league_ms.envs.skill_env import ApproachMode, SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import (
     CollectConfig,
     StartStatePool,

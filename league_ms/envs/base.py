@@ -179,6 +179,9 @@ class LeagueTaskEnv(SymbolicTaskMixin, BaseEnv):
 
     def _load_agent(self, options: dict) -> None:
         super()._load_agent(options, ROBOT_BASE_POSE)
+        # a reconfigure (evaluate_goal rebuilds the scene per episode) makes a new robot: the
+        # joints cached for drive_arm_joints belong to the old one
+        self.__dict__.pop("_arm_joints", None)
 
     def _load_scene(self, options: dict) -> None:
         self._setup_device_tables()

@@ -23,56 +23,26 @@ Pick(cube1, table) or Pick(cube2, target). Then
 
 `SkillEnv` itself satisfies the learners' batched-env protocol (league_ms.skills.vec_env): torch
 tensors with a leading num_envs on env.device, same-step auto-reset, `info["final_obs"]` and
-`info["success"]`. On a GPU one SkillEnv over N ManiSkill envs is trained directly; on the CPU
-each worker process runs a num_envs=1 SkillEnv inside `SkillGymEnv`, and `make_skill_vec_env`
-joins them with `gymnasium.vector.AsyncVectorEnv` through the learners' `GymVectorAdapter`.
+`info["success"]`. EXTRACT is league_ms.envs.extract; building SkillEnvs in this process or in
+CPU worker processes is league_ms.envs.factory.
 """
 
 from __future__ import annotations
 
 import enum
-import functools
-import importlib
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from typing import Any
 
-import gymnasium as gym
-import numpy as np
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.base import POSE_DIM, LeagueTaskEnv
+from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.extract import SkillEnvError, SkillObservation
 from league_ms.envs.primitives import make_primitive
 from league_ms.envs.start_pool import StartStateError, StartStatePool
 from league_ms.envs.transitions import APPROACH_HEIGHT
-from league_ms.skills.layout import ObservationLayout
-from league_ms.skills.vec_env import GymVectorAdapter, StepResult, make_gym_vector_env
-from league_ms.symbolic.structs import LiftedOperator
-
-ROBOT_SEGMENTS: tuple[tuple[str, int], ...] = (
-    ("robot.tcp_pos", 3),
-    ("robot.tcp_rot6d", 6),
-    ("robot.gripper_opening", 1),
-    ("robot.target_lead", 3),
-)
-"""The robot state at the head of every skill observation (robot base frame):
-
-TCP position (m); TCP orientation as the first two columns of its rotation matrix (continuous,
-unlike a quaternion of a downward gripper, whose w hovers around 0 where the sign flips); the
-finger opening in [0, 1]; and how far the 5-DoF controller's target leads the TCP, in units of
-one full-scale action step (0.1 m): hidden state otherwise, since pd_ee_target_delta_pose
-integrates on the target, which runs ahead of a blocked or lagging arm.
-"""
-
-REL_TCP = "rel_tcp"
-"""Per-object segment `<object>.rel_tcp`: object position minus TCP position (m, base frame),
-robosuite's `gripper_to_<object>_pos` observable. The same numbers are in the absolute poses,
-but a reaching policy learns far faster from the difference than from two ~0.6 m values."""
-
-
-class SkillEnvError(RuntimeError):
-    """A SkillEnv was set up inconsistently (operator, pool, control mode, config)."""
+from league_ms.skills.vec_env import StepResult
 
 
 class RewardMode(str, enum.Enum):
@@ -170,139 +140,6 @@ class SkillEnvConfig:
                 "reward_mode='absorbing' needs terminate_on_success=True (success is the "
                 "absorbing state); use reward_mode='psi' without termination"
             )
-
-
-# ------------------------------------------------------------------------------------------
-# EXTRACT
-
-
-def quat_to_rot6d(q: torch.Tensor) -> torch.Tensor:
-    """[..., 6]: first two columns of the rotation matrix of wxyz quaternions q [..., 4]."""
-    w, x, y, z = q.unbind(-1)
-    c0 = torch.stack((1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)), -1)
-    c1 = torch.stack((2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)), -1)
-    return torch.cat((c0, c1), -1)
-
-
-class SkillObservation:
-    """EXTRACT(x, op) for one lifted operator of a task: a fixed layout, batched over envs.
-
-    A parameter may be bound by objects of different types (Pick's ?s: a cube, the target or
-    the table); its segments are the union of those types' feature blocks by name, in order of
-    first appearance, and an object without a block gets zeros there. So the observation size
-    depends on the lifted operator only, and Pick(cube1, table) and Pick(cube2, target) share
-    one policy. The result is used by SkillEnv and by whoever executes the skill (the planner).
-    """
-
-    def __init__(
-        self,
-        env: LeagueTaskEnv,
-        operator: LiftedOperator | str,
-        full_state: bool = False,
-        relative_positions: bool = True,
-    ) -> None:
-        name = operator.name if isinstance(operator, LiftedOperator) else operator
-        ops = {op.name: op for op in env.operators}
-        if name not in ops:
-            raise SkillEnvError(f"{type(env).__name__} has no lifted operator {name!r}")
-        self.env = env
-        self.operator = ops[name]
-        self.full_state = full_state
-        self.relative_positions = relative_positions
-        segments: list[tuple[str, int]] = list(ROBOT_SEGMENTS)
-        # per slot: (segment-name prefix, [(block name, size)], objects that may fill it)
-        self._slots: list[tuple[str, list[tuple[str, int]], list[int]]] = []
-        if full_state:
-            for i, o in enumerate(env.objects):
-                lay = env.feature_layout(o)
-                self._slots.append((o.name, [("pose", POSE_DIM), *lay.extras], [i]))
-            for v in self.operator.parameters:
-                segments.append((f"{v.name}.onehot", len(env.objects)))
-        else:
-            for v in self.operator.parameters:
-                members = [i for i, o in enumerate(env.objects) if o.is_instance(v.type)]
-                if not members:
-                    raise SkillEnvError(
-                        f"{type(env).__name__}: no object can bind {v} of {self.operator.name}"
-                    )
-                blocks: dict[str, int] = {"pose": POSE_DIM}
-                for i in members:
-                    for block, size in env.feature_layout(env.objects[i]).extras:
-                        if blocks.setdefault(block, size) != size:
-                            raise SkillEnvError(
-                                f"feature block {block!r} has sizes {blocks[block]} and {size} "
-                                f"among the objects that can bind {v} of {self.operator.name}"
-                            )
-                self._slots.append((v.name, list(blocks.items()), members))
-        slot_segments = []
-        for prefix, blocks, _ in self._slots:
-            slot_segments += [(f"{prefix}.{b}", n) for b, n in blocks]
-            if relative_positions:
-                slot_segments.append((f"{prefix}.{REL_TCP}", 3))
-        if full_state:  # objects first, then the binding one-hots after them
-            segments = (
-                segments[: len(ROBOT_SEGMENTS)] + slot_segments + segments[len(ROBOT_SEGMENTS) :]
-            )
-        else:
-            segments += slot_segments
-        self.layout = ObservationLayout.of(segments)
-        self.dim = self.layout.dim
-        self._n_objects = len(env.objects)
-
-    def robot_state(self) -> torch.Tensor:
-        env = self.env
-        s = env.step_state()
-        tcp = s.tcp
-        target = env.arm_target()
-        lead = torch.zeros_like(tcp[:, :3]) if target is None else target[0] - tcp[:, :3]
-        return torch.cat(
-            [
-                tcp[:, :3],
-                quat_to_rot6d(tcp[:, 3:]),
-                s.gripper_opening[:, None],
-                lead / control.POS_SCALE,
-            ],
-            -1,
-        )
-
-    def _slot_table(self, feats: dict[str, torch.Tensor], blocks, members) -> torch.Tensor:
-        """[N, n_objects, D] features of every object laid out in one slot's blocks."""
-        env = self.env
-        n, dev = env.num_envs, env.device
-        width = sum(size for _, size in blocks)
-        table = torch.zeros((n, self._n_objects, width), device=dev)
-        for i in members:
-            o = env.objects[i]
-            lay = env.feature_layout(o)
-            x = feats[o.name]
-            col = 0
-            for block, size in blocks:
-                if block == "pose" or block in dict(lay.extras):
-                    table[:, i, col : col + size] = x[:, lay.slice(block)]
-                col += size
-        return table
-
-    def __call__(self, op_ids: torch.Tensor) -> torch.Tensor:
-        """[N, dim] observations for ground operators `op_ids` ([N] env.ground_operators ids)."""
-        env = self.env
-        ids = env.ground_operator_ids(op_ids)
-        if bool((env.op_tables.lifted[ids] != env.operators.index(self.operator)).any()):
-            raise SkillEnvError(f"EXTRACT of {self.operator.name} got another operator's ids")
-        args = env.op_tables.args[ids]  # [N, max_arity]
-        feats = env.object_features()
-        robot = self.robot_state()
-        parts = [robot]
-        arange = torch.arange(env.num_envs, device=env.device)
-        for p, (_, blocks, members) in enumerate(self._slots):
-            table = self._slot_table(feats, blocks, members)
-            x = table[:, members[0]] if self.full_state else table[arange, args[:, p]]
-            parts.append(x)
-            if self.relative_positions:
-                parts.append(x[:, :3] - robot[:, :3])
-        if self.full_state:
-            for p in range(len(self.operator.parameters)):
-                parts.append(torch.nn.functional.one_hot(args[:, p], self._n_objects).float())
-        return torch.cat(parts, -1)
 
 
 # ------------------------------------------------------------------------------------------
@@ -554,122 +391,3 @@ def _gather(tree: Any, rows: torch.Tensor) -> Any:
     if isinstance(tree, dict):
         return {k: _gather(v, rows) for k, v in tree.items()}
     return tree[rows]
-
-
-# ------------------------------------------------------------------------------------------
-# Construction: task envs, CPU workers, vector envs
-
-
-@dataclass
-class SkillEnvSpec:
-    """Everything a process needs to build a SkillEnv (picklable, for CPU worker processes)."""
-
-    pool: StartStatePool
-    """Start states (their task decides the env unless `env_id` is given)."""
-    skill: SkillEnvConfig = field(default_factory=SkillEnvConfig)
-    env_id: str = "StackAtTarget-v0"
-    """Registered gymnasium id of the LeagueTaskEnv."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra constructor arguments of the task env (goal, config, ...)."""
-    sim_backend: str = "cpu"
-    """"cpu" (one env per process) or "physx_cuda" (many envs in one process)."""
-
-
-def make_task_env(
-    env_id: str, num_envs: int = 1, sim_backend: str = "cpu", **kwargs: Any
-) -> LeagueTaskEnv:
-    """The unwrapped task env for skill training: no observations of its own, no reward, no
-    rendering, 5-DoF control (the SkillEnv computes observation, reward and time limit)."""
-    importlib.import_module("tasks")  # registers the task envs (also inside worker processes)
-    opts: dict[str, Any] = {
-        "obs_mode": "none",
-        "reward_mode": "none",
-        "render_backend": "none",
-        "control_mode": control.FIVE_DOF_CONTROL_MODE,
-    }
-    opts.update(kwargs)
-    env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, **opts).unwrapped
-    if not isinstance(env, LeagueTaskEnv):
-        raise SkillEnvError(f"{env_id} is a {type(env).__name__}, not a LeagueTaskEnv")
-    return env
-
-
-def make_skill_env(spec: SkillEnvSpec, num_envs: int = 1, seed: int = 0) -> SkillEnv:
-    """A SkillEnv over a fresh task env (num_envs > 1 needs a GPU sim_backend)."""
-    env = make_task_env(spec.env_id, num_envs, spec.sim_backend, **spec.env_kwargs)
-    try:
-        spec.pool.check_env(env)
-    except StartStateError as e:
-        env.close()
-        raise SkillEnvError(str(e)) from e
-    return SkillEnv(env, spec.pool, spec.skill, seed=seed)
-
-
-class SkillGymEnv(gym.Env):
-    """One CPU SkillEnv (num_envs=1) as a numpy `gymnasium.Env`, for AsyncVectorEnv workers.
-
-    Auto-reset is left to the vector env; `info` carries success and R_psi of the step.
-    """
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
-    def __init__(self, spec: SkillEnvSpec) -> None:
-        skill = SkillEnvConfig(**{**spec.skill.__dict__, "autoreset": False})
-        self.inner = make_skill_env(
-            SkillEnvSpec(spec.pool, skill, spec.env_id, spec.env_kwargs, "cpu"), 1
-        )
-        d = self.inner.obs_dim
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
-        high = np.asarray(skill.action_bound, dtype=np.float32)
-        self.action_space = gym.spaces.Box(-high, high, dtype=np.float32)
-
-    @property
-    def layout(self) -> ObservationLayout:
-        return self.inner.layout
-
-    @property
-    def primitive_steps(self) -> int:
-        """Transition-primitive steps this worker's SkillEnv took (its resets)."""
-        return self.inner.primitive_steps
-
-    def set_pool(self, pool: StartStatePool) -> None:
-        """Reset from `pool` from now on (a curriculum round swaps the failure states)."""
-        self.inner.set_pool(pool)
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        if seed is None:
-            seed = int(self.np_random.integers(2**31))
-        return self.inner.reset(seed)[0].cpu().numpy(), {}
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        r = self.inner.step(torch.as_tensor(action, dtype=torch.float32).reshape(1, -1))
-        info = {
-            "success": bool(r.info["success"][0]),
-            "r_psi": float(r.info["r_psi"][0]),
-            "instance": int(r.info["instance"][0]),
-        }
-        return (
-            r.obs[0].cpu().numpy(),
-            float(r.reward[0]),
-            bool(r.terminated[0]),
-            bool(r.truncated[0]),
-            info,
-        )
-
-    def close(self) -> None:
-        self.inner.close()
-
-
-def make_skill_vec_env(
-    spec: SkillEnvSpec, workers: int = 2, asynchronous: bool = True
-) -> GymVectorAdapter:
-    """CPU training env: `workers` processes with one SkillGymEnv each, as a BatchedEnv.
-
-    Workers start with the forkserver method and import the task modules themselves; each gets
-    a copy of the pool. `asynchronous=False` runs them in this process (tests, debugging).
-    """
-    fns = [functools.partial(SkillGymEnv, spec) for _ in range(workers)]
-    return make_gym_vector_env(fns, "cpu", asynchronous, "forkserver" if asynchronous else None)

@@ -338,7 +338,7 @@ def _interrupted(run: Any, fresh: bool) -> str:
 
 def load_skills(env: Any, source: str, fallback_scripted: bool = False) -> dict[str, Any]:
     """Skill policies for every operator of `env` from a library dir, a run dir, or 'scripted'."""
-    from league_ms.envs.skill_env import SkillObservation
+    from league_ms.envs.extract import SkillObservation
     from league_ms.league.skills import LearnedSkill, ScriptedSkill, scripted_skills
     from league_ms.skills.library import SkillLibrary, SkillLibraryError
 
@@ -444,7 +444,7 @@ def _exec_config(task_id: str, horizon: int | None, skills: str = "scripted"):
 
 
 def eval_main(cfg: EvalCLIConfig) -> int:
-    from league_ms.envs.skill_env import make_task_env
+    from league_ms.envs.factory import make_task_env
     from league_ms.league.evaluation import evaluate_goal
     from league_ms.league.video import record_frames, write_video
 
@@ -505,7 +505,7 @@ class SolveConfig:
 
 
 def solve_main(cfg: SolveConfig) -> int:
-    from league_ms.envs.skill_env import make_task_env
+    from league_ms.envs.factory import make_task_env
     from league_ms.league.execution import try_solve_task
     from league_ms.league.video import record_frames, write_video
 
@@ -588,7 +588,7 @@ class DemoConfig:
 
 
 def demo_main(cfg: DemoConfig) -> int:
-    from league_ms.envs.skill_env import make_task_env
+    from league_ms.envs.factory import make_task_env
     from league_ms.league.evaluation import evaluate_goal
     from league_ms.league.plots import plot_episode_progress
     from league_ms.league.video import record_frames, write_video

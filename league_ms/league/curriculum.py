@@ -25,14 +25,9 @@ from tqdm import tqdm
 
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
-from league_ms.envs.skill_env import (
-    SkillEnvConfig,
-    SkillEnvSpec,
-    SkillObservation,
-    make_skill_env,
-    make_skill_vec_env,
-    make_task_env,
-)
+from league_ms.envs.extract import SkillObservation
+from league_ms.envs.factory import SkillEnvSpec, make_skill_env, make_skill_vec_env, make_task_env
+from league_ms.envs.skill_env import SkillEnvConfig
 from league_ms.envs.start_pool import StartStatePool
 from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import evaluate_goal, skill_proficiency

@@ -72,12 +72,19 @@ def evaluate_goal(
     base.set_goal(goal)
     out = GoalEvaluation(goal, [], [])
     primitives = make_primitives(cfg)
+    # CPU: every episode starts in a freshly built scene. A reset keeps PhysX state it cannot
+    # reach (contact pairs and sleep counters of the cubes resting on the table across it, and
+    # solver bookkeeping that re-adding bodies did not clear), so an episode's outcome depended on
+    # what the process ran before: the training goal after test_swapped gave 0.957 (28/32), alone
+    # 0.919 (26/32). Rebuilding costs ~0.3 s per episode. GPU batches are not rebuilt (slow there,
+    # and their history dependence was not examined).
+    fresh = {} if base.gpu_sim_enabled else {"reconfigure": True}
     try:
         done = 0
         while done < episodes:
             n = base.num_envs
             seeds = [seed + done + k for k in range(n)]
-            env.reset(seed=seeds if n > 1 else seeds[0])
+            env.reset(seed=seeds if n > 1 else seeds[0], options=fresh)
             take = min(n, episodes - done)
             mask = torch.arange(n, device=base.device) < take
             result = try_solve_task(env, skills, cfg, primitives, mask=mask)

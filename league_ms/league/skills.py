@@ -16,8 +16,8 @@ from typing import Any, Protocol
 import torch
 
 from league_ms.envs.base import LeagueTaskEnv
+from league_ms.envs.extract import SkillObservation
 from league_ms.envs.scripted import ScriptedSkill, _own_ids, scripted_skills  # noqa: F401
-from league_ms.envs.skill_env import SkillObservation
 
 
 class SkillPolicy(Protocol):

@@ -87,7 +87,7 @@ class RealSession:
 
     def __init__(self, cfg: RealConfig) -> None:
         from league_ms.envs.base import REST_QPOS
-        from league_ms.envs.skill_env import make_task_env
+        from league_ms.envs.factory import make_task_env
         from league_ms.league.commands import _exec_config, load_skills, resolve_task, snake
         from league_ms.perception import Perceiver, load_perception_config
         from league_ms.perception.sources import ImageFolderSource, RealSenseSource

@@ -217,7 +217,7 @@ class SimRobot:
         **env_kwargs: Any,
     ) -> SimRobot:
         """A fresh task env reset with `seed` (and `reset_options`) as the "real" scene."""
-        from league_ms.envs.skill_env import make_task_env
+        from league_ms.envs.factory import make_task_env
 
         env = make_task_env(task_id, control_mode=cls.CONTROL_MODE, **env_kwargs)
         env.reset(seed=seed, options=reset_options or {})

@@ -12,7 +12,7 @@ import torch
 from league_ms.baselines.config import CRLConfig
 from league_ms.baselines.crl import ReverseCurriculum, record_ladder
 from league_ms.baselines.flat_env import FlatEnvError, FlatTaskEnv, evaluate_flat
-from league_ms.envs.skill_env import make_task_env
+from league_ms.envs.factory import make_task_env
 from league_ms.league.skills import scripted_skills
 
 

@@ -9,9 +9,10 @@ import math
 import pytest
 import torch
 
+from league_ms.envs.factory import make_task_env
 from league_ms.envs.geometry import wrap_angle, yaw_of
-from league_ms.envs.primitives import MotionPrimitive, ScriptedPrimitive, make_primitive
-from league_ms.envs.skill_env import make_task_env
+from league_ms.envs.motion_primitive import MotionPrimitive
+from league_ms.envs.primitives import ScriptedPrimitive, make_primitive
 from league_ms.envs.start_pool import CollectConfig, StartStatePool, collect_start_states
 from league_ms.envs.transitions import APPROACH_HEIGHT, TransitionSpec, transition
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from league_ms.envs.skill_env import make_task_env
+from league_ms.envs.factory import make_task_env
 from league_ms.league.execution import ExecutionConfig, try_solve_task
 from league_ms.league.skills import scripted_skills
 
@@ -124,7 +124,8 @@ def test_without_a_place_approach_place_starts_where_pick_ended(env) -> None:
 
 
 def test_the_task_table_decides_which_primitive_runs(env) -> None:
-    from league_ms.envs.primitives import MotionPrimitive, ScriptedPrimitive
+    from league_ms.envs.motion_primitive import MotionPrimitive
+    from league_ms.envs.primitives import ScriptedPrimitive
     from league_ms.league.execution import make_primitives
 
     motion = make_primitives(ExecutionConfig(approach="motion"))

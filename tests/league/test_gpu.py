@@ -19,7 +19,8 @@ import torch
 
 import tasks  # noqa: F401  (registers the envs)
 from league_ms.envs import control
-from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig, make_task_env
+from league_ms.envs.factory import make_task_env
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import CollectConfig, collect_start_states
 from league_ms.league.execution import ExecutionConfig, try_solve_task
 from league_ms.league.skills import scripted_skills

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from league_ms.envs.base import REST_QPOS
+from league_ms.envs.factory import make_task_env
 from league_ms.envs.primitives import ScriptedPrimitive
-from league_ms.envs.skill_env import make_task_env
 from league_ms.league.skills import scripted_skills
 from league_ms.real.errors import MissingDependencyError, RobotError
 from league_ms.real.recording import record_trajectory

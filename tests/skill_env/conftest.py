@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from league_ms.envs.factory import make_task_env
 from league_ms.envs.primitives import ScriptedPrimitive
-from league_ms.envs.skill_env import make_task_env
 from league_ms.envs.start_pool import (
     CollectConfig,
     StartStatePool,

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from league_ms.envs.skill_env import ROBOT_SEGMENTS, SkillEnv, SkillEnvConfig, SkillObservation
+from league_ms.envs.extract import ROBOT_SEGMENTS, SkillObservation
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.skills.layout import ObservationLayout
 from tests.skill_env.conftest import row_of
 

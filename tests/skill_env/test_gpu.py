@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig, make_task_env
+from league_ms.envs.factory import make_task_env
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import CollectConfig, collect_start_states
 
 pytestmark = pytest.mark.gpu

@@ -7,15 +7,10 @@ import dataclasses
 import pytest
 import torch
 
-from league_ms.envs.primitives import MotionPrimitive
+from league_ms.envs.extract import SkillEnvError, SkillObservation
+from league_ms.envs.motion_primitive import MotionPrimitive
 from league_ms.envs.scripted import GRASP_PERIOD_CUBE, TopDownPick
-from league_ms.envs.skill_env import (
-    RewardMode,
-    SkillEnv,
-    SkillEnvConfig,
-    SkillEnvError,
-    SkillObservation,
-)
+from league_ms.envs.skill_env import RewardMode, SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import StartStatePool
 from tests.skill_env.conftest import row_of
 

@@ -7,13 +7,9 @@ import pickle
 import pytest
 import torch
 
-from league_ms.envs.skill_env import (
-    SkillEnv,
-    SkillEnvConfig,
-    SkillEnvError,
-    SkillEnvSpec,
-    make_skill_env,
-)
+from league_ms.envs.extract import SkillEnvError
+from league_ms.envs.factory import SkillEnvSpec, make_skill_env
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import (
     CollectConfig,
     StartStateError,

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig, SkillEnvSpec, make_skill_vec_env
+from league_ms.envs.factory import SkillEnvSpec, make_skill_vec_env
+from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.skills.replay_buffer import ReplayBuffer
 from league_ms.skills.vec_env import BatchedEnv
 

@@ -20,7 +20,7 @@ from league_ms.envs.articulated import (
     ArticulatedTaskEnv,
 )
 from league_ms.envs.base import TaskEnvConfig, load_task_symbols
-from league_ms.envs.skill_env import SkillObservation
+from league_ms.envs.extract import SkillObservation
 from league_ms.skills.library import ObservationLayoutMismatchError, SkillLibrary
 from league_ms.skills.sac import SAC, SACConfig
 from tasks.make_coffee import PDDL_DIR as MAKE_COFFEE_DIR
