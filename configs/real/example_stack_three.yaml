@@ -38,35 +38,46 @@ detector:
   refine_edges: true
   decode_sharpening: 0.25
   threads: 1
-  max_hamming: 0              # exact codes only
+  min_white_black_diff: 25    # libapriltag quad search skips flatter tiles (noise costs 10-20x)
+  noise_white_black_factor: 6.0  # raised per frame to this many times the image noise sigma
+  max_hamming: 2              # bit errors corrected (tag36h11 codes are 11 bits apart)
   min_decision_margin: 20.0   # blurred / glared tags decode weakly
-  min_side_px: 10.0
+  min_side_px: 6.0            # the pose uncertainty (fusion) decides whether small tags suffice
   max_reprojection_error_px: 1.0
-  min_ambiguity_ratio: 3.0    # IPPE flip gate: err(2nd pose) / err(best) (0 = off) ...
-  ambiguity_rotation_deg: 5.0 # ... applied when the two poses differ by more than this
+  min_ambiguity_ratio: 3.0    # err(2nd IPPE pose) / err(best) below this: the tag is ambiguous,
+  ambiguity_rotation_deg: 5.0 # (if the poses differ by more than this); alone it is refused
   refine_corners: true        # blur-robust edge re-fit (league_ms/perception/corners.py)
-  max_blur_cells: 0.7         # reject tags blurred over more than this part of a cell
+  max_blur_cells: 0.9         # reject tags blurred (beyond sharp_edge_px) over this part of a cell
+  sharp_edge_px: 1.3          # width of an in-focus edge on this camera, px
   min_edge_contrast: 25.0
+  min_contrast_ratio: 0.5     # weakest / strongest edge contrast: partly covered or shadowed
   corner_offset_px: -0.5      # libapriltag pixel centres are at +0.5
 
 # Rigid objects: each lists its tags and each tag's pose in the object frame (T_obj_tag).
 # 4 cm cubes (object frame at the cube centre) with a 3 cm tag on the top face and one on the
 # +x face; more tags per object = joint PnP, no pose flips, and still seen if one is occluded.
+# `resting` (optional): the object stands upright on the table or on another object; bottom and
+# top are z of its bottom and top faces in its frame, half_xy the half extents of its top face.
+# Its pose is then fit over (x, y, yaw) on that support (see `support` below).
 objects:
   cube_red:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 0, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0201]}}
       - {id: 1, size: 0.030, T_obj_tag: {p: [0.0201, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
   cube_green:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 2, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0201]}}
       - {id: 3, size: 0.030, T_obj_tag: {p: [0.0201, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
   cube_blue:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 4, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0201]}}
       - {id: 5, size: 0.030, T_obj_tag: {p: [0.0201, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
   # The target region: a flat marker lying on the table, frame at the marker centre.
   target:
+    resting: {bottom: 0.0, top: 0.0, half_xy: [0.03, 0.03]}
     tags:
       - {id: 10, size: 0.050, T_obj_tag: {p: [0.0, 0.0, 0.0005]}}
 
@@ -85,6 +96,20 @@ objects:
 fusion:
   max_tag_residual_px: 2.0    # a tag reprojecting worse under the joint pose is inconsistent
   refine: true
+  corner_sigma_px: 0.15       # corner noise of a sharp tag, px (pose uncertainty) ...
+  blur_sigma_per_px: 0.1      # ... plus this per px of blur beyond sharp_edge_px
+  max_position_std: 0.003     # refuse estimates less certain than this (m) ...
+  max_rotation_std_deg: 1.0   # ... or this (deg)
+
+support:
+  enabled: true               # fit `resting` objects over (x, y, yaw) on their support
+  table_z: 0.0                # height of the table top in the base frame, m
+  max_height_gap: 0.012       # bottom within this of a surface = resting on it ...
+  height_gap_sigmas: 3.0      # ... and within this many sigma of the estimate's height
+  min_height_gap: 0.002       # allowed however certain the estimate (table flatness)
+  max_tilt_deg: 25.0          # a more tilted estimate is not tried (held, tipped)
+  footprint_margin: 0.005     # slack of "centre over the lower object's top face", m
+  max_residual_px: 1.0        # corners must fit the constrained pose this well (RMS per tag)
 
 filter:
   window: 5                   # frames per estimate

@@ -33,22 +33,24 @@ camera:
 detector:
   family: tag36h11
   tag_source: official
-  quad_decimate: 1.0          # 2.4 cm side tags are 35-55 px at 0.6-0.9 m; decimation misses some
+  quad_decimate: 1.0          # 2.4 cm side tags are 16-55 px at 0.55-0.9 m; decimation misses some
   quad_sigma: 0.0
   refine_edges: true
   decode_sharpening: 0.25
   threads: 1
-  max_hamming: 0
+  min_white_black_diff: 25    # libapriltag's 5 let sensor noise slow quad search 10-20x
+  noise_white_black_factor: 6.0  # ... and this keeps noisier frames as fast (6 x noise sigma)
+  max_hamming: 2              # small and blurred tags decode with 1-2 bit errors
   min_decision_margin: 20.0
-  min_side_px: 10.0
+  min_side_px: 6.0            # a foreshortened top tag still fixes the yaw; uncertainty decides
   max_reprojection_error_px: 1.0
-  min_ambiguity_ratio: 3.0
+  min_ambiguity_ratio: 3.0    # below: the tag alone cannot tell its tilt from the mirror image
   ambiguity_rotation_deg: 5.0
   refine_corners: true
-  max_blur_cells: 0.6         # tightened from 0.7: under 9 px of motion blur one 2.4 cm side tag
-                              # passed at 0.65 with an 18 mm pose error (30 rendered scenes x 5
-                              # blur levels; every other tag within 1.5 mm; sharp renders <= 0.62)
+  max_blur_cells: 0.9         # blur beyond a sharp edge (sharp_edge_px), in cells of the tag:
+  sharp_edge_px: 1.3          # scale-aware (tuned on `league-ms bench perception`, see docs)
   min_edge_contrast: 25.0
+  min_contrast_ratio: 0.5     # weakest / strongest edge contrast: partly covered or shadowed
   corner_offset_px: -0.5
 
 # 4 cm cubes: a 3 cm tag on the top and a 2.4 cm one on each side face (whichever faces the
@@ -58,6 +60,7 @@ detector:
 # towers was lost 6 times with those, once with these).
 objects:
   cube1:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 0, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
       - {id: 1, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
@@ -65,6 +68,7 @@ objects:
       - {id: 3, size: 0.024, T_obj_tag: {p: [-0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, -90.0]}}
       - {id: 4, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, -0.004], rpy_deg: [90.0, 0.0, 0.0]}}
   cube2:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 5, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
       - {id: 6, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
@@ -72,6 +76,7 @@ objects:
       - {id: 8, size: 0.024, T_obj_tag: {p: [-0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, -90.0]}}
       - {id: 9, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, -0.004], rpy_deg: [90.0, 0.0, 0.0]}}
   cube3:
+    resting: {bottom: -0.02, top: 0.02, half_xy: [0.02, 0.02]}
     tags:
       - {id: 10, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0202]}}
       - {id: 11, size: 0.024, T_obj_tag: {p: [0.0202, 0.0, -0.004], rpy_deg: [90.0, 0.0, 90.0]}}
@@ -82,6 +87,7 @@ objects:
   # from its centre: outside the footprint of a cube placed on it (a tag under the stack would be
   # covered exactly when the target matters most), and inside the 12 cm the task keeps free.
   target:
+    resting: {bottom: 0.0, top: 0.0, half_xy: [0.03, 0.03]}
     tags:
       - {id: 20, size: 0.035, T_obj_tag: {p: [0.065, 0.0, 0.0005]}}
       - {id: 21, size: 0.035, T_obj_tag: {p: [0.0, 0.065, 0.0005]}}
@@ -91,6 +97,23 @@ objects:
 fusion:
   max_tag_residual_px: 2.0
   refine: true
+  corner_sigma_px: 0.15       # corner noise of a sharp tag (measured 0.09-0.12 px on renders)
+  blur_sigma_per_px: 0.1      # + this per pixel of blur beyond sharp
+  max_position_std: 0.003     # refuse estimates less certain than this (m) ...
+  max_rotation_std_deg: 1.0   # ... or this (deg): 3 sigma inside the 5 mm / 2 deg the sync needs
+
+# Cubes and the target mat rest on the table or on each other (`resting` above: bottom, top and
+# top-face half extents in the object frame). Their pose is then fit over (x, y, yaw) only, on
+# the table (z = table_z) or on the top of the object under them: one small side tag is enough.
+support:
+  enabled: true
+  table_z: 0.0                # the table top in the base frame (the base stands on it)
+  max_height_gap: 0.012       # estimate's bottom within this of a surface = resting on it ...
+  height_gap_sigmas: 3.0      # ... and within 3 sigma of its height (a cube held 4 mm up is not)
+  min_height_gap: 0.002
+  max_tilt_deg: 25.0
+  footprint_margin: 0.005
+  max_residual_px: 1.0        # else the corners say it is not resting (held, tipped)
 
 filter:
   window: 5

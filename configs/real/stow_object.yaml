@@ -40,20 +40,26 @@ detector:
   refine_edges: true
   decode_sharpening: 0.25
   threads: 1
-  max_hamming: 0
+  min_white_black_diff: 25    # libapriltag's 5 let sensor noise slow quad search 10-20x
+  noise_white_black_factor: 6.0
+  max_hamming: 2
   min_decision_margin: 20.0
-  min_side_px: 10.0
+  min_side_px: 6.0
   max_reprojection_error_px: 1.0
   min_ambiguity_ratio: 3.0
   ambiguity_rotation_deg: 5.0
   refine_corners: true
-  max_blur_cells: 0.7
+  max_blur_cells: 0.9         # scale-aware: blur beyond sharp_edge_px, in tag cells
+  sharp_edge_px: 1.3
   min_edge_contrast: 25.0
+  min_contrast_ratio: 0.5
   corner_offset_px: -0.5
 
 objects:
   # 10 x 3 x 3 cm bar: two 2.4 cm tags on top, one on each end and each long side.
+  # Items rest on the table or on a drawer's tray floor (`drawers.*.floor`): fit over x, y, yaw.
   item0:
+    resting: {bottom: -0.015, top: 0.015, half_xy: [0.05, 0.015]}
     tags:
       - {id: 30, size: 0.024, T_obj_tag: {p: [0.025, 0.0, 0.0152]}}
       - {id: 31, size: 0.024, T_obj_tag: {p: [-0.025, 0.0, 0.0152]}}
@@ -63,6 +69,7 @@ objects:
       - {id: 35, size: 0.024, T_obj_tag: {p: [0.0, -0.0152, 0.0], rpy_deg: [90.0, 0.0, 0.0]}}
   # 6 x 4 x 3 cm block: a 3 cm tag on top, 2.4 cm ones on the sides.
   item1:
+    resting: {bottom: -0.015, top: 0.015, half_xy: [0.03, 0.02]}
     tags:
       - {id: 40, size: 0.030, T_obj_tag: {p: [0.0, 0.0, 0.0152]}}
       - {id: 41, size: 0.024, T_obj_tag: {p: [0.0302, 0.0, 0.0], rpy_deg: [90.0, 0.0, 90.0]}}
@@ -70,11 +77,14 @@ objects:
       - {id: 43, size: 0.024, T_obj_tag: {p: [-0.0302, 0.0, 0.0], rpy_deg: [90.0, 0.0, -90.0]}}
       - {id: 44, size: 0.024, T_obj_tag: {p: [0.0, -0.0202, 0.0], rpy_deg: [90.0, 0.0, 0.0]}}
   # Carcass tops (15 x 26 cm, 5.5 cm high): two 5 cm tags each, clear of the drawer's path.
+  # The carcasses stand on the table (frame at the carcass bottom): fit over (x, y, yaw) only.
   cabinet0:
+    resting: {bottom: 0.0, top: 0.055, half_xy: [0.075, 0.13]}
     tags:
       - {id: 50, size: 0.050, T_obj_tag: {p: [0.02, 0.06, 0.0552]}}
       - {id: 51, size: 0.050, T_obj_tag: {p: [0.02, -0.06, 0.0552]}}
   cabinet1:
+    resting: {bottom: 0.0, top: 0.055, half_xy: [0.075, 0.13]}
     tags:
       - {id: 52, size: 0.050, T_obj_tag: {p: [0.02, 0.06, 0.0552]}}
       - {id: 53, size: 0.050, T_obj_tag: {p: [0.02, -0.06, 0.0552]}}
@@ -88,6 +98,8 @@ drawers:
     parent: cabinet0
     tag: {id: 60, size: 0.040, T_parent_tag: {p: [-0.110, 0.085, 0.060]}}
     axis: [-1.0, 0.0, 0.0]
+    # the tray floor's top (what stowed items stand on) at extension 0, in the cabinet frame
+    floor: {height: 0.014, centre_xy: [-0.007, 0.0], half_xy: [0.06, 0.1]}
     limits: [0.0, 0.14]
     max_off_axis: 0.01
     max_rotation_deg: 5.0
@@ -95,6 +107,8 @@ drawers:
     parent: cabinet1
     tag: {id: 61, size: 0.040, T_parent_tag: {p: [-0.110, 0.085, 0.060]}}
     axis: [-1.0, 0.0, 0.0]
+    # the tray floor's top (what stowed items stand on) at extension 0, in the cabinet frame
+    floor: {height: 0.014, centre_xy: [-0.007, 0.0], half_xy: [0.06, 0.1]}
     limits: [0.0, 0.14]
     max_off_axis: 0.01
     max_rotation_deg: 5.0
@@ -102,6 +116,20 @@ drawers:
 fusion:
   max_tag_residual_px: 2.0
   refine: true
+  corner_sigma_px: 0.15
+  blur_sigma_per_px: 0.1
+  max_position_std: 0.003
+  max_rotation_std_deg: 1.0
+
+support:
+  enabled: true
+  table_z: 0.0
+  max_height_gap: 0.012       # bottom within this of a surface = resting on it ...
+  height_gap_sigmas: 3.0      # ... and within this many sigma of the estimate's height
+  min_height_gap: 0.002
+  max_tilt_deg: 25.0
+  footprint_margin: 0.005
+  max_residual_px: 1.0
 
 filter:
   window: 5

@@ -448,6 +448,12 @@ def evaluate_frame(
         }.get((scene["kind"], role), "absent")
         obs = frame.objects.get(spec.name)
         rec["found"] = obs is not None
+        miss = frame.missing.get(spec.name)
+        if miss is not None:
+            rec["miss"] = miss.status.name
+            rec["rejected"] = sorted(
+                {r.reason.name for r in frame.detections.rejected if r.tag_id in spec.tag_ids}
+            )
         if rec["present"]:
             T_true = np.asarray(scene["objects"][role])
             views = tag_views(T_cam, K, (view.width, view.height), T_true, spec, boxes)
@@ -458,12 +464,26 @@ def evaluate_frame(
             rec["best_side_px"], rec["eligible"] = 0.0, False
         if obs is not None:
             rec["tags"] = list(obs.tag_ids)
+            rec["tag_features"] = [
+                {
+                    "id": d.tag_id,
+                    "side_px": round(d.side_px, 2),
+                    "blur_cells": round(d.blur_cells, 3),
+                    "blur_px": round(getattr(d, "blur_px", 0.0), 3),
+                    "contrast_ratio": round(getattr(d, "contrast_ratio", 1.0), 3),
+                    "margin": round(d.decision_margin, 1),
+                    "hamming": d.hamming,
+                    "ambiguity": round(min(d.ambiguity_ratio, 1e6), 2),
+                }
+                for d in frame.detections.detections
+                if d.tag_id in obs.tag_ids
+            ]
             if rec["present"]:
                 dt, dr = pose_distance(obs.T_base_obj, T_true)
                 rec["pos_mm"], rec["rot_deg"] = 1000 * dt, dr
             else:
                 rec["pos_mm"], rec["rot_deg"] = float("inf"), float("inf")
-            for key in ("constraint", "position_std", "rotation_std_deg"):
+            for key in ("support", "position_std", "rotation_std_deg"):
                 value = getattr(obs, key, None)
                 if value is not None:
                     rec[key] = value if not hasattr(value, "value") else value.value
@@ -622,8 +642,8 @@ def _bench_suite(cfg: BenchPerceptionConfig) -> dict[str, list[dict]]:
         f"px; wrong: > {WRONG_MM:g} mm / {WRONG_DEG:g} deg; {ghosts} pose(s) of absent cubes"
     )
     report_table(by_cond, CONDITION_COLUMNS, title, left=("group",), min_width=200)
-    report_table(by_role, GROUP_COLUMNS, "by condition and cube role", left=("group",))
-    report_table(by_view, GROUP_COLUMNS, "by condition and view", left=("group",))
+    report_table(by_role, GROUP_COLUMNS, "by condition and cube role", ("group",), 160)
+    report_table(by_view, GROUP_COLUMNS, "by condition and view", ("group",), 160)
     if cfg.out is not None:
         out = Path(cfg.out)
         out.parent.mkdir(parents=True, exist_ok=True)

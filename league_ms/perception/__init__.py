@@ -73,6 +73,7 @@ from league_ms.perception.sources import (
     ManiSkillCameraSource,
     RealSenseSource,
 )
+from league_ms.perception.support import RestingSpec, SupportConfig
 from league_ms.perception.tags import TagSource, official_tag_bitmap, opencv_tag_bitmap
 
 __all__ = [
@@ -111,8 +112,10 @@ __all__ = [
     "RealSenseSource",
     "RejectReason",
     "RejectedTag",
+    "RestingSpec",
     "SceneEstimate",
     "SourceError",
+    "SupportConfig",
     "TagBoard",
     "TagDetection",
     "TagDetector",

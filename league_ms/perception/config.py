@@ -37,6 +37,7 @@ from league_ms.perception.geometry import (
     transform_problem,
 )
 from league_ms.perception.objects import DrawerSpec, FusionConfig, ObjectSpec, TagMount
+from league_ms.perception.support import DrawerFloor, RestingSpec, SupportConfig
 from league_ms.perception.tags import TAG36H11_NUM_IDS
 
 CONFIG_DIR = Path("configs") / "real"
@@ -59,6 +60,8 @@ class PerceptionConfig:
     """Multi-tag fusion in one frame."""
     filter: FilterConfig = field(default_factory=FilterConfig)
     """Temporal filtering over frames."""
+    support: SupportConfig = field(default_factory=SupportConfig)
+    """The resting prior (table height, gates) for objects with a `resting` spec."""
     task: str | None = None
     """Task name the file is written for (informational)."""
     source: str = "<memory>"
@@ -263,19 +266,47 @@ def _mount(r: _Reader, value: Any, key: str, pose_key: str) -> TagMount:
     return TagMount(tid, size, r.pose(value[pose_key], f"{key}.{pose_key}"))
 
 
+def _resting(r: _Reader, value: Any, key: str) -> RestingSpec:
+    r.mapping(value, key, ["bottom", "top", "half_xy"], [])
+    half = r.array(value["half_xy"], f"{key}.half_xy", [(2,)])
+    try:
+        return RestingSpec(
+            r.number(value["bottom"], f"{key}.bottom"),
+            r.number(value["top"], f"{key}.top"),
+            (float(half[0]), float(half[1])),
+        )
+    except ValueError as e:
+        raise r.fail(key, str(e)) from None
+
+
+def _floor(r: _Reader, value: Any, key: str) -> DrawerFloor:
+    r.mapping(value, key, ["height", "centre_xy", "half_xy"], [])
+    centre = r.array(value["centre_xy"], f"{key}.centre_xy", [(2,)])
+    half = r.array(value["half_xy"], f"{key}.half_xy", [(2,)])
+    try:
+        return DrawerFloor(
+            r.number(value["height"], f"{key}.height"),
+            (float(centre[0]), float(centre[1])),
+            (float(half[0]), float(half[1])),
+        )
+    except ValueError as e:
+        raise r.fail(key, str(e)) from None
+
+
 def _objects(r: _Reader, value: Any) -> tuple[ObjectSpec, ...]:
     if not isinstance(value, Mapping) or not value:
         raise r.fail("objects", "expected a non-empty mapping of object name -> {tags: [...]}")
     specs = []
     for name, body in value.items():
         key = f"objects.{name}"
-        r.mapping(body, key, ["tags"], [])
+        r.mapping(body, key, ["tags"], ["resting"])
         tags = body["tags"]
         if not isinstance(tags, list) or not tags:
             raise r.fail(f"{key}.tags", "expected a non-empty list of tags")
         mounts = tuple(_mount(r, t, f"{key}.tags[{i}]", "T_obj_tag") for i, t in enumerate(tags))
+        resting = _resting(r, body["resting"], f"{key}.resting") if "resting" in body else None
         try:
-            specs.append(ObjectSpec(str(name), mounts))
+            specs.append(ObjectSpec(str(name), mounts, resting))
         except ValueError as e:
             raise r.fail(f"{key}.tags", str(e)) from None
     return tuple(specs)
@@ -290,7 +321,10 @@ def _drawers(r: _Reader, value: Any) -> tuple[DrawerSpec, ...]:
     for name, body in value.items():
         key = f"drawers.{name}"
         r.mapping(
-            body, key, ["tag", "axis", "limits"], ["parent", "max_off_axis", "max_rotation_deg"]
+            body,
+            key,
+            ["tag", "axis", "limits"],
+            ["parent", "max_off_axis", "max_rotation_deg", "floor"],
         )
         tag = _mount(r, body["tag"], f"{key}.tag", "T_parent_tag")
         axis = r.array(body["axis"], f"{key}.axis", [(3,)])
@@ -302,11 +336,13 @@ def _drawers(r: _Reader, value: Any) -> tuple[DrawerSpec, ...]:
         parent = body.get("parent")
         if parent is not None and not isinstance(parent, str):
             raise r.fail(f"{key}.parent", f"expected an object name or null, got {parent!r}")
-        extra = {
+        extra: dict[str, Any] = {
             k: r.number(body[k], f"{key}.{k}")
             for k in ("max_off_axis", "max_rotation_deg")
             if k in body
         }
+        if "floor" in body:
+            extra["floor"] = _floor(r, body["floor"], f"{key}.floor")
         try:
             specs.append(
                 DrawerSpec(
@@ -323,7 +359,12 @@ def parse_perception_config(
 ) -> PerceptionConfig:
     """A `PerceptionConfig` from an already-parsed YAML tree (see `load_perception_config`)."""
     r = _Reader(source)
-    r.mapping(data, "", ["camera", "objects"], ["task", "detector", "drawers", "fusion", "filter"])
+    r.mapping(
+        data,
+        "",
+        ["camera", "objects"],
+        ["task", "detector", "drawers", "fusion", "filter", "support"],
+    )
     task = data.get("task")
     if task is not None and not isinstance(task, str):
         raise r.fail("task", f"expected a string, got {task!r}")
@@ -334,6 +375,7 @@ def parse_perception_config(
         detector=r.dataclass(DetectorConfig, data.get("detector"), "detector"),
         fusion=r.dataclass(FusionConfig, data.get("fusion"), "fusion"),
         filter=r.dataclass(FilterConfig, data.get("filter"), "filter"),
+        support=r.dataclass(SupportConfig, data.get("support"), "support"),
         task=task,
         source=source,
     )

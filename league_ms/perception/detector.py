@@ -8,6 +8,7 @@ can report "tag 7 seen but ignored (not in the config)" instead of silently drop
 
 from __future__ import annotations
 
+import ctypes
 import enum
 from collections import Counter
 from collections.abc import Mapping
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 
 from league_ms.perception.camera import CameraModel
 from league_ms.perception.corners import refine_tag_corners
-from league_ms.perception.errors import ImageError
+from league_ms.perception.errors import ImageError, MissingDependencyError
 from league_ms.perception.geometry import F64, rotation_angle_deg, transform_from_rvec_tvec
 from league_ms.perception.tags import (
     APRILTAG_TO_TLTRBRBL,
@@ -47,20 +48,37 @@ class DetectorConfig:
     """Snap quad edges to strong gradients (needed for sub-pixel corners after decimation)."""
     decode_sharpening: float = 0.25
     """Sharpening of the decoded image; helps small tags."""
+    min_white_black_diff: int = 25
+    """libapriltag skips image tiles whose max - min grey level is below this when it
+    segments quads (its default is 5). Sensor noise of 3 grey levels passes 5 everywhere and
+    made quad search 10-20x slower (165 ms instead of 7.5 ms at 1280x720); at 25 it is back to
+    clean-image speed with the same tags found on the bench (a tag edge with less contrast
+    than this is refused by `min_edge_contrast` anyway)."""
+    noise_white_black_factor: float = 6.0
+    """Per frame, `min_white_black_diff` is raised to this many times the image noise
+    (`estimate_noise`): libapriltag compares max and min over 12x12 pixels, whose range is
+    ~5.3 sigma for pure noise, so noisier sensors (sigma 9: 180 ms a 1280x720 frame at 25)
+    keep clean-image speed. 0 keeps the fixed threshold."""
     threads: int = 1
     """Detector threads (the target machine has 2 shared cores)."""
-    max_hamming: int = 0
-    """Reject detections with more corrected bit errors than this (0: exact codes only)."""
+    max_hamming: int = 2
+    """Reject detections with more corrected bit errors than this (0: exact codes only). Small
+    and blurred tags decode with 1-2 errors; tag36h11 codes are 11 bits apart and only the
+    configured ids count, so a wrong id needs 9+ flipped bits (on the hard bench, 2 instead of
+    0 found 4-8 % more objects, all within the bound)."""
     min_decision_margin: float = 20.0
     """Reject weak decodes (libapriltag's decision margin; blurred or tiny tags score low)."""
-    min_side_px: float = 10.0
-    """Reject tags whose shortest edge is shorter than this in the image."""
+    min_side_px: float = 6.0
+    """Reject tags whose shortest edge is shorter than this in the image. A foreshortened top
+    tag (9-10 px across, 20+ px along) still fixes the yaw a side tag alone cannot; the pose
+    uncertainty, not this, decides whether small tags are enough."""
     max_reprojection_error_px: float = 1.0
     """Reject a tag whose best PnP pose reprojects its corners worse than this (RMS, pixels)."""
     min_ambiguity_ratio: float = 3.0
-    """Reject a tag when err(2nd IPPE solution) / err(best) is below this while the two poses
-    differ by more than `ambiguity_rotation_deg` (a pose flip is likely); 0 disables the gate.
-    Sharp renders gave ratios >= 5.5."""
+    """A tag is `ambiguous` when err(2nd IPPE solution) / err(best) is below this while the two
+    poses differ by more than `ambiguity_rotation_deg` (a pose flip is likely). It is still
+    used with other tags of its object or under a support prior; an object seen through one
+    ambiguous tag alone is refused (`ObservationStatus.AMBIGUOUS`). 0: never ambiguous."""
     ambiguity_rotation_deg: float = 5.0
     """Two IPPE poses closer than this in rotation are not an ambiguity that matters (a
     fronto-parallel tag has a near-1 ratio but both poses agree)."""
@@ -70,16 +88,25 @@ class DetectorConfig:
     refine_corners: bool = True
     """Re-place each edge at the half-way crossing between black border and white ring
     (`league_ms.perception.corners`): unbiased under blur narrower than a cell."""
-    max_blur_cells: float = 0.7
-    """Reject a tag whose worst edge looks blurred over more than this many tag cells (length of
-    the box blur explaining the edge profile / cell size across the edge): beyond ~1 the
-    refinement's model breaks and corners move. Measured on 640x480 renders of 30-40 px tags:
-    sharp 0.26-0.67, 3 px motion blur 0.37-0.86; tags accepted at <= 0.7 stayed within 4.4 mm,
-    tags between 0.7 and 0.8 were up to 14 mm off. Real lenses blur more than renders: check
-    `TagDetection.blur_cells` on your camera and raise this only with evidence.
-    Needs `refine_corners`."""
+    max_blur_cells: float = 0.9
+    """Reject a tag whose worst edge is blurred beyond a sharp edge (`sharp_edge_px`) over more
+    than this many tag cells (excess box-blur length / cell size across the edge): scale-aware,
+    since a sharp edge's own width is a large part of a small tag's cell and none of a large
+    one's. Beyond ~1 the refinement's model breaks; the width is measured within half a cell
+    of the edge, so it cannot read much more than that (5 px of motion blur measured up to
+    0.85 on the hard bench, with every pose inside the bound: blurred corners are instead
+    made less certain, `FusionConfig.blur_sigma_per_px`). Needs `refine_corners`."""
+    sharp_edge_px: float = 1.3
+    """Width (px) an in-focus edge shows: pixel footprint, anti-aliasing, lens. The median over
+    sharp tags on the hard bench's renders; measure `TagDetection.edge_width_px` on sharp
+    frames of your camera."""
     min_edge_contrast: float = 25.0
     """Grey levels between white ring and black border below which an edge profile is unusable."""
+    min_contrast_ratio: float = 0.5
+    """Reject a tag whose weakest edge has less than this fraction of its strongest edge's
+    contrast (part of the white ring covered or shadowed, or one pair of edges blurred beyond a
+    cell): on the hard bench every accepted pose off by more than 1.2 deg came from such a tag
+    (ratios 0.32 and 0.47); 0 disables."""
 
     def __post_init__(self) -> None:
         if self.family != FAMILY:
@@ -92,8 +119,20 @@ class DetectorConfig:
             raise ValueError(f"DetectorConfig.quad_decimate must be >= 1, got {self.quad_decimate}")
         if self.threads < 1:
             raise ValueError(f"DetectorConfig.threads must be >= 1, got {self.threads}")
+        if self.noise_white_black_factor < 0:
+            raise ValueError(
+                "DetectorConfig.noise_white_black_factor must be >= 0, got "
+                f"{self.noise_white_black_factor}"
+            )
+        if not 0 <= self.min_white_black_diff <= 255:
+            raise ValueError(
+                "DetectorConfig.min_white_black_diff must be in [0, 255], got "
+                f"{self.min_white_black_diff}"
+            )
         if self.max_hamming < 0:
             raise ValueError(f"DetectorConfig.max_hamming must be >= 0, got {self.max_hamming}")
+        if self.sharp_edge_px < 0:
+            raise ValueError(f"DetectorConfig.sharp_edge_px must be >= 0, got {self.sharp_edge_px}")
         if self.max_blur_cells <= 0:
             raise ValueError(
                 f"DetectorConfig.max_blur_cells must be positive, got {self.max_blur_cells}"
@@ -113,11 +152,11 @@ class RejectReason(enum.Enum):
     DECISION_MARGIN = "decision margin too low (blur, glare or a tiny tag)"
     TOO_SMALL = "tag too small in the image"
     REPROJECTION = "PnP reprojection error too high"
-    AMBIGUOUS = "IPPE pose ambiguous (two poses explain the corners almost equally well)"
     DUPLICATE = "tag id detected more than once in one frame"
     BEHIND_CAMERA = "no PnP solution in front of the camera"
     BLURRED = "edges blurred over too large a part of a tag cell (motion blur, defocus)"
     EDGES_UNUSABLE = "an edge has too few usable profiles (occluded or low contrast)"
+    EDGES_INCONSISTENT = "its edges differ in contrast (partly covered or shadowed)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,7 +182,14 @@ class TagDetection:
     side_px: float
     """Shortest edge of the tag in the image, pixels."""
     blur_cells: float = 0.0
-    """Worst edge rise width in tag cells (0 when corner refinement is off)."""
+    """Worst edge blur beyond a sharp edge, in tag cells (0 when corner refinement is off)."""
+    blur_px: float = 0.0
+    """Worst edge blur beyond a sharp edge, pixels (0 when corner refinement is off)."""
+    contrast_ratio: float = 1.0
+    """Weakest edge contrast / strongest (1 when corner refinement is off)."""
+    ambiguous: bool = False
+    """Its two IPPE poses explain the corners almost equally well (`min_ambiguity_ratio`): alone
+    it cannot tell a tilt from its mirror image."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +210,8 @@ class FrameDetections:
     image_size: tuple[int, int]
     """(width, height) of the image."""
     camera: CameraModel = field(repr=False)
+    noise_sigma: float = 0.0
+    """Estimated sensor noise of the image, grey levels (0 when not estimated)."""
 
     @cached_property
     def by_id(self) -> dict[int, TagDetection]:
@@ -199,6 +247,19 @@ def to_gray_u8(image: NDArray, where: str = "image") -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
+def estimate_noise(gray: NDArray[np.uint8], row_step: int = 8) -> float:
+    """Sensor noise sigma (grey levels) of an image from every `row_step`-th row: the median
+    absolute difference of horizontal neighbours / (0.6745 sqrt 2). Edges are few enough in a
+    table scene that the median is the noise's; a histogram keeps it ~0.3 ms at 1280x720."""
+    rows = gray[::row_step]
+    d = np.abs(rows[:, 1:].astype(np.int16) - rows[:, :-1]).ravel()
+    if d.size == 0:
+        return 0.0
+    cum = np.cumsum(np.bincount(d, minlength=256))
+    median = float(np.searchsorted(cum, d.size / 2.0))
+    return median / (0.6745 * np.sqrt(2.0))
+
+
 def solve_tag_pose(corners: F64, size: float, K: F64) -> list[tuple[F64, float]]:
     """IPPE_SQUARE solutions (T_cam_tag, RMS reprojection px) in front of the camera, best first.
 
@@ -218,13 +279,48 @@ def solve_tag_pose(corners: F64, size: float, K: F64) -> list[tuple[F64, float]]
     return sols
 
 
+class _QuadThreshParams(ctypes.Structure):
+    """libapriltag's `struct apriltag_quad_thresh_params` (apriltag.h, 3.x)."""
+
+    _fields_ = [
+        ("min_cluster_pixels", ctypes.c_int),
+        ("max_nmaxima", ctypes.c_int),
+        ("critical_rad", ctypes.c_float),
+        ("cos_critical_rad", ctypes.c_float),
+        ("max_line_fit_mse", ctypes.c_float),
+        ("min_white_black_diff", ctypes.c_int),
+        ("deglitch", ctypes.c_int),
+    ]
+
+
+class _DetectorStruct(ctypes.Structure):
+    """The head of libapriltag's `struct apriltag_detector`, up to its quad threshold params
+    (pupil-apriltags maps only the fields before `qtp`)."""
+
+    _fields_ = [
+        ("nthreads", ctypes.c_int),
+        ("quad_decimate", ctypes.c_float),
+        ("quad_sigma", ctypes.c_float),
+        ("refine_edges", ctypes.c_int),
+        ("decode_sharpening", ctypes.c_double),
+        ("debug", ctypes.c_int),
+        ("qtp", _QuadThreshParams),
+    ]
+
+
 class _AprilTagLibrary:
-    """A pupil-apriltags detector that is torn down in a safe order.
+    """A pupil-apriltags detector that is torn down in a safe order, with libapriltag's
+    `min_white_black_diff` set.
 
     pupil-apriltags 1.0.4's `Detector.__del__` frees the tag family before the detector, whose
     destroy then reads the freed family (use-after-free; observed as sporadic "Fatal Python
     error: Aborted" when detectors are garbage collected). Clearing the detector's families
     first, while they are alive, makes the later destroy a no-op on them.
+
+    pupil-apriltags does not expose libapriltag's quad threshold parameters; the one that
+    matters is written into the C struct directly, after checking that the struct holds
+    libapriltag's documented defaults where it is expected to (a different library layout
+    raises instead of writing to the wrong field).
     """
 
     def __init__(self, config: DetectorConfig) -> None:
@@ -238,6 +334,20 @@ class _AprilTagLibrary:
             refine_edges=int(config.refine_edges),
             decode_sharpening=config.decode_sharpening,
         )
+        ptr = ctypes.cast(self.detector.tag_detector_ptr, ctypes.POINTER(_DetectorStruct))
+        qtp = ptr.contents.qtp
+        if (qtp.max_nmaxima, qtp.min_white_black_diff, qtp.max_line_fit_mse) != (10, 5, 10.0):
+            raise MissingDependencyError(
+                "pupil-apriltags: the libapriltag detector struct does not hold the documented "
+                f"quad threshold defaults (max_nmaxima {qtp.max_nmaxima}, min_white_black_diff "
+                f"{qtp.min_white_black_diff}, max_line_fit_mse {qtp.max_line_fit_mse}); this "
+                "library version is not supported"
+            )
+        self._qtp = qtp
+        self.set_min_white_black_diff(config.min_white_black_diff)
+
+    def set_min_white_black_diff(self, value: int) -> None:
+        self._qtp.min_white_black_diff = int(min(max(value, 0), 255))
 
     def detect(self, gray: NDArray[np.uint8]) -> list:
         return self.detector.detect(gray)
@@ -273,6 +383,11 @@ class TagDetector:
         """Detect, gate and pose every tag in `image` (HxW gray or HxWx3 RGB, uint8)."""
         self.camera.check_image(image)
         gray = to_gray_u8(image, f"camera {self.camera.name!r} image")
+        c = self.config
+        noise = estimate_noise(gray) if c.noise_white_black_factor > 0 else 0.0
+        self._detector.set_min_white_black_diff(
+            max(c.min_white_black_diff, round(c.noise_white_black_factor * noise))
+        )
         raw = self._detector.detect(gray)
         counts = Counter(int(r.tag_id) for r in raw)
         accepted: list[TagDetection] = []
@@ -286,6 +401,7 @@ class TagDetector:
             tuple(rejected),
             (self.camera.width, self.camera.height),
             self.camera,
+            noise,
         )
 
     def _process(
@@ -317,7 +433,7 @@ class TagDetector:
             return RejectedTag(
                 tid, RejectReason.TOO_SMALL, f"tag {tid}: {side:.1f} px edge < {c.min_side_px}"
             )
-        blur = 0.0
+        blur, blur_px, ratio_c = 0.0, 0.0, 1.0
         if c.refine_corners:
             ref = refine_tag_corners(gray, raw_corners, c.min_edge_contrast)
             if not ref.valid:
@@ -326,12 +442,22 @@ class TagDetector:
                     RejectReason.EDGES_UNUSABLE,
                     f"tag {tid}: edge profiles unusable (contrast {np.round(ref.contrast)})",
                 )
-            blur = ref.blur_cells
+            excess = ref.excess_blur_px(c.sharp_edge_px)
+            blur, blur_px = float(np.max(excess / ref.cell_px)), float(excess.max())
             if blur > c.max_blur_cells:
                 return RejectedTag(
                     tid,
                     RejectReason.BLURRED,
-                    f"tag {tid}: edges rise over {blur:.2f} cells > {c.max_blur_cells}",
+                    f"tag {tid}: edges blurred {blur_px:.1f} px beyond sharp, {blur:.2f} of a "
+                    f"{float(ref.cell_px.min()):.1f} px cell > {c.max_blur_cells}",
+                )
+            ratio_c = ref.contrast_ratio
+            if ratio_c < c.min_contrast_ratio:
+                return RejectedTag(
+                    tid,
+                    RejectReason.EDGES_INCONSISTENT,
+                    f"tag {tid}: edge contrasts {np.round(ref.contrast).tolist()} differ (weakest "
+                    f"/ strongest {ratio_c:.2f} < {c.min_contrast_ratio})",
                 )
             raw_corners = ref.corners
         corners = self.camera.undistort_points(raw_corners)
@@ -347,16 +473,13 @@ class TagDetector:
                 RejectReason.REPROJECTION,
                 f"tag {tid}: reprojection {err:.2f} px > {c.max_reprojection_error_px}",
             )
-        if (
+        # an ambiguous tag is kept: with other tags of its object, or with the support its object
+        # rests on, the right one of its two poses is decided later (objects.estimate_frame)
+        ambiguous = (
             alt is not None
             and ratio < c.min_ambiguity_ratio
             and rotation_angle_deg(T_best[:3, :3], alt[0][:3, :3]) > c.ambiguity_rotation_deg
-        ):
-            return RejectedTag(
-                tid,
-                RejectReason.AMBIGUOUS,
-                f"tag {tid}: ambiguity ratio {ratio:.2f} < {c.min_ambiguity_ratio}",
-            )
+        )
         # solvePnP already ran in the printed frame (corners were re-ordered by _roll)
         return TagDetection(
             tag_id=tid,
@@ -370,4 +493,7 @@ class TagDetector:
             hamming=int(r.hamming),
             side_px=side,
             blur_cells=blur,
+            blur_px=blur_px,
+            contrast_ratio=ratio_c,
+            ambiguous=bool(ambiguous),
         )

@@ -2,22 +2,32 @@
 
 Each object's poses over the last `window` frames are reduced robustly: the medoid (the sample
 closest to all others) is the reference, samples farther than the gates from it are outliers
-(a flipped pose, a bumped tag), and the inliers are averaged (mean position, chordal mean
-rotation). An object with fewer than `min_observations` inliers is reported missing with the
+(a flipped pose, a bumped tag), and the inliers are fused by their component-wise median
+(positions; rotations as rotation vectors about the inliers' chordal mean). A mean would let
+one bad frame inside the gates pull the estimate by gate / n (2 mm for a frame 1 cm off among
+five); the median moves by at most the spread of the good frames, so one bad frame cannot move
+the sync. An object with fewer than `min_observations` inliers is reported missing with the
 reason, never estimated from too little evidence: the paper's failure mode is an occluded tag,
 and the sync must refuse to run a skill on a guessed pose.
 """
 
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from league_ms.perception.errors import MissingObjectError
-from league_ms.perception.geometry import F64, average_poses, pose_distance, pq_from_pose
+from league_ms.perception.geometry import (
+    F64,
+    average_poses,
+    make_transform,
+    pose_distance,
+    pq_from_pose,
+)
 from league_ms.perception.objects import FrameEstimate, Miss, ObservationStatus
 
 
@@ -62,8 +72,20 @@ class RobustPose:
     """Largest inlier rotation from the average, degrees."""
 
 
+def median_pose(poses: Sequence[F64]) -> F64:
+    """Component-wise median position and median rotation (rotation vectors about the chordal
+    mean) of poses that are already known to agree."""
+    ref = average_poses(poses)
+    t = np.median(np.stack([T[:3, 3] for T in poses]), axis=0)
+    if len(poses) < 3:
+        return make_transform(ref[:3, :3], t)
+    vecs = np.stack([cv2.Rodrigues(ref[:3, :3].T @ T[:3, :3])[0].reshape(3) for T in poses])
+    R = ref[:3, :3] @ cv2.Rodrigues(np.median(vecs, axis=0).reshape(3, 1))[0]
+    return make_transform(R, t)
+
+
 def robust_average(poses: Sequence[F64], config: FilterConfig) -> RobustPose:
-    """Medoid-gated mean of several poses of one object."""
+    """Medoid-gated median of several poses of one object."""
     if not poses:
         raise ValueError("robust_average: no poses given")
     n = len(poses)
@@ -82,7 +104,7 @@ def robust_average(poses: Sequence[F64], config: FilterConfig) -> RobustPose:
         ]
         if not inl:
             inl = [int(np.argmin(cost.sum(1)))]
-        ref = average_poses([poses[i] for i in inl])
+        ref = median_pose([poses[i] for i in inl])
     d = [pose_distance(poses[i], ref) for i in inl]
     return RobustPose(
         ref,
@@ -108,6 +130,13 @@ class ObjectEstimate:
     rotation_spread_deg: float
     tag_ids: tuple[int, ...]
     """Tags that contributed in any inlier frame."""
+    support: str | None = None
+    """What most inlier frames constrained it to rest on (None: 6-DoF estimates)."""
+    position_std: float = float("nan")
+    """Median per-frame position standard deviation of the inliers, metres (frames of one view
+    share their bias, so fusing them is not counted as reducing it; nan: unknown)."""
+    rotation_std_deg: float = float("nan")
+    """Median per-frame rotation standard deviation of the inliers, degrees."""
 
     def pq(self) -> tuple[F64, F64]:
         """(position, [w, x, y, z] quaternion), ready for `sapien.Pose` / ManiSkill `Pose`."""
@@ -214,7 +243,9 @@ class TemporalFilter:
             if len(rp.inliers) < c.min_observations:
                 missing[name] = self._miss(name, "object", len(rp.inliers), len(rp.outliers))
                 continue
-            tags = sorted({t for i in rp.inliers for t in obs[i].tag_ids})
+            inliers = [obs[i] for i in rp.inliers]
+            tags = sorted({t for o in inliers for t in o.tag_ids})
+            supports = Counter(o.support for o in inliers).most_common(1)
             objects[name] = ObjectEstimate(
                 name,
                 rp.T,
@@ -224,6 +255,9 @@ class TemporalFilter:
                 rp.translation_spread,
                 rp.rotation_spread_deg,
                 tuple(tags),
+                supports[0][0],
+                float(np.median([o.position_std for o in inliers])),
+                float(np.median([o.rotation_std_deg for o in inliers])),
             )
         for name in self.drawer_names:
             qs = np.array([f.drawers[name].q for f in frames if name in f.drawers])

@@ -31,7 +31,7 @@ class Perceiver:
     def observe(self, image: NDArray) -> FrameEstimate:
         """One frame's per-object estimates (no temporal filtering)."""
         c = self.config
-        return estimate_frame(self.detect(image), c.objects, c.drawers, c.fusion)
+        return estimate_frame(self.detect(image), c.objects, c.drawers, c.fusion, c.support)
 
     def new_filter(self) -> TemporalFilter:
         c = self.config

@@ -14,6 +14,7 @@ from league_ms.perception import (
     DrawerSpec,
     ObjectSpec,
     PerceptionConfig,
+    RestingSpec,
     TagBoard,
     TagMount,
 )
@@ -113,10 +114,13 @@ def place_cabinet(scene: TagScene, T_world_cab: np.ndarray, q: float) -> None:
 def perception_config(
     scene: TagScene, window: int = 3, min_observations: int = 2, decimate: float = 1.0
 ) -> PerceptionConfig:
-    """The config a user would write for this scene (camera from the renderer, base != world)."""
+    """The config a user would write for this scene (camera from the renderer, base != world;
+    the table top is z = 0 of both, so the cubes and the cabinet rest on it)."""
     camera: CameraModel = scene.camera_model(CAM, T_WORLD_BASE)
-    objects = [ObjectSpec(name, tags) for name, tags in CUBES.items()]
-    objects.append(ObjectSpec("cabinet", (CABINET_TAG,)))
+    cube_rest = RestingSpec(-CUBE_HALF, CUBE_HALF, (CUBE_HALF, CUBE_HALF))
+    objects = [ObjectSpec(name, tags, cube_rest) for name, tags in CUBES.items()]
+    h = CABINET_HALF
+    objects.append(ObjectSpec("cabinet", (CABINET_TAG,), RestingSpec(-h[2], h[2], h[:2])))
     drawer = DrawerSpec(
         "drawer",
         TagMount(DRAWER_TAG_ID, TAG, T_CAB_FRONT0 @ T_FRONT_TAG),

@@ -48,6 +48,10 @@ def test_example_config_loads(example):
     assert z[2] < -0.5 and z[0] < 0
     side = cfg.object("cube_red").tags[1].T_obj_tag
     np.testing.assert_allclose(side[:3, 2], [1, 0, 0], atol=1e-9)  # +x face tag faces +x
+    rest = cfg.object("cube_red").resting
+    assert (rest.bottom, rest.top, rest.half_xy) == (-0.02, 0.02, (0.02, 0.02))
+    assert cfg.support.enabled and cfg.support.table_z == 0.0
+    assert cfg.fusion.max_rotation_std_deg == 1.0 and cfg.detector.min_contrast_ratio == 0.5
     assert task_config_path("example_stack_three", ROOT) == EXAMPLE
 
 
@@ -117,6 +121,29 @@ BAD = [
     (["objects", "cube_red", "tags"], [], "objects.cube_red.tags", "non-empty"),
     (["drawers"], {"d": {**DRAWERS["drawer"], "parent": "ghost"}}, "drawers.d.parent", "ghost"),
     (["drawers"], {"d": {**DRAWERS["drawer"], "limits": [1, 0]}}, "drawers.d.limits", "lower"),
+    (
+        ["objects", "cube_red", "resting"],
+        {"bottom": 0.02, "top": -0.02, "half_xy": [0.02, 0.02]},
+        "objects.cube_red.resting",
+        "must not be below bottom",
+    ),
+    (
+        ["objects", "cube_red", "resting"],
+        {"bottom": -0.02, "top": 0.02},
+        "objects.cube_red.resting.half_xy",
+        "required key is missing",
+    ),
+    (
+        ["objects", "cube_red", "resting", "half_xy"],
+        [0.02],
+        "objects.cube_red.resting.half_xy",
+        "shape",
+    ),
+    (["support", "table_height"], 0.0, "support.table_height", "unknown key"),
+    (["support", "max_height_gap"], -0.01, "support", "max_height_gap must be positive"),
+    (["support", "enabled"], "yes", "support.enabled", "true/false"),
+    (["fusion", "max_rotation_std_deg"], 0, "fusion", "max_rotation_std_deg must be positive"),
+    (["detector", "min_white_black_diff"], 300, "detector", "min_white_black_diff"),
 ]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -55,7 +56,50 @@ def test_pose_of_synthetic_tag_is_accurate(camera, pose_index):
     # corners come back in tag_corners order and in OpenCV's pixel convention
     np.testing.assert_allclose(d.corners, corners_px(camera, T, SIZE), atol=0.25)
     assert d.reprojection_error_px < 0.3
-    assert d.blur_cells < 0.7
+    assert d.blur_cells < 0.3 and d.contrast_ratio > 0.9
+
+
+def test_blur_gate_is_scale_aware(camera):
+    """A sharp 16 px tag's edges are 2 px cells wide in total, which a gate on width / cell read
+    as blur; the gate judges only the blur beyond a sharp edge, so the same threshold keeps the
+    sharp small tag and refuses a 42 px tag smeared by 9 px."""
+    from league_ms.perception.corners import refine_tag_corners
+    from league_ms.perception.detector import APRILTAG_TO_TLTRBRBL, _AprilTagLibrary, to_gray_u8
+
+    cfg = DetectorConfig(quad_decimate=1.0, max_blur_cells=0.8, min_contrast_ratio=0.0)
+    T_far = make_transform(rot_x(np.pi + 0.2) @ rot_z(0.3), [0.02, 0.01, 1.6])
+    small = warp_tags(camera, [(7, SIZE, T_far)])
+    d = TagDetector(camera, {7: SIZE}, cfg).detect(small).by_id[7]
+    assert d.side_px < 17 and d.blur_cells < 0.1 and d.blur_px < 0.5
+    raw = _AprilTagLibrary(cfg).detect(to_gray_u8(small))[0]
+    corners = np.asarray(raw.corners, float)[list(APRILTAG_TO_TLTRBRBL)] - 0.5
+    assert refine_tag_corners(to_gray_u8(small), corners).blur_cells > 0.5  # width / cell
+    blurred = cv2.blur(small, (3, 1))
+    assert TagDetector(camera, {7: SIZE}, cfg).detect(blurred).by_id[7].blur_px > 0.8
+    T_near = make_transform(rot_x(np.pi + 0.2) @ rot_z(0.3), [0.02, 0.01, 0.6])
+    smeared = cv2.blur(warp_tags(camera, [(7, SIZE, T_near)]), (9, 1))
+    result = TagDetector(camera, {7: SIZE}, cfg).detect(smeared)
+    assert result.detections == ()
+    (rej,) = result.rejected
+    assert rej.reason is RejectReason.BLURRED
+    assert "beyond sharp" in rej.message and "cell > 0.8" in rej.message
+
+
+def test_partly_covered_tag_is_refused_by_its_edge_contrast(camera):
+    T = make_transform(rot_x(np.pi + 0.1) @ rot_z(0.2), [0.0, 0.0, 0.5])
+    image = warp_tags(camera, [(7, SIZE, T)])
+    c = corners_px(camera, T, SIZE)
+    # a grey bar (an arm link) over the white ring along one edge, black border left visible
+    a, b = c[1], c[2]
+    n = (a + b) / 2 - c.mean(0)
+    n /= np.linalg.norm(n)
+    quad = np.array([a + 2 * n, b + 2 * n, b + 9 * n, a + 9 * n]).round().astype(np.int32)
+    covered = image.copy()
+    cv2.fillConvexPoly(covered, quad, (90, 90, 90))
+    result = TagDetector(camera, {7: SIZE}).detect(covered)
+    assert [r.reason for r in result.rejected] == [RejectReason.EDGES_INCONSISTENT]
+    assert "weakest / strongest" in result.rejected[0].message
+    assert [d.tag_id for d in TagDetector(camera, {7: SIZE}).detect(image).detections] == [7]
 
 
 def test_opencv_printed_tags_are_rotated_180_degrees(camera):
@@ -121,9 +165,28 @@ def test_image_checks(camera):
         assert [d.tag_id for d in det.detect(image).detections] == [0]
 
 
+def test_noise_is_estimated_and_reported(camera):
+    from league_ms.perception.detector import estimate_noise
+
+    rng = np.random.default_rng(0)
+    flat = np.full((480, 640), 120.0)
+    for sigma in (2.0, 4.0, 9.0):
+        noisy = np.clip(flat + rng.normal(0.0, sigma, flat.shape) + 0.5, 0, 255).astype(np.uint8)
+        assert estimate_noise(noisy) == pytest.approx(sigma, rel=0.15)
+    image = warp_tags(camera, [(0, SIZE, POSES[0])])
+    noisy = np.clip(image + rng.normal(0.0, 4.0, image.shape), 0, 255).astype(np.uint8)
+    result = TagDetector(camera, {0: SIZE}).detect(noisy)
+    assert [d.tag_id for d in result.detections] == [0]
+    assert result.noise_sigma == pytest.approx(4.0 * 0.668, rel=0.2)  # RGB -> grey averages
+
+
 def test_detector_config_validation():
     with pytest.raises(ValueError, match="tag36h11"):
         DetectorConfig(family="tag25h9")
     with pytest.raises(ValueError, match="quad_decimate"):
         DetectorConfig(quad_decimate=0.5)
+    with pytest.raises(ValueError, match="min_white_black_diff"):
+        DetectorConfig(min_white_black_diff=-1)
+    with pytest.raises(ValueError, match="sharp_edge_px"):
+        DetectorConfig(sharp_edge_px=-1.0)
     assert DetectorConfig(tag_source="opencv").tag_source is TagSource.OPENCV

@@ -15,7 +15,6 @@ from league_ms.perception import (
     MissingObjectError,
     ObservationStatus,
     Perceiver,
-    RejectReason,
 )
 from league_ms.perception.geometry import (
     invert,
@@ -171,12 +170,22 @@ def test_motion_blur_is_within_tolerance_or_reported(scene, perceiver, length):
         assert seen == 0  # far beyond a tag cell: nothing is trusted
 
 
-def test_blurred_tags_are_rejected_with_the_reason(scene, perceiver):
-    place_cubes(scene, np.random.default_rng(1))
-    blurred = cv2.blur(scene.render(CAM), (5, 1))
-    dets = perceiver.detect(blurred)
-    assert RejectReason.BLURRED in {r.reason for r in dets.rejected}
-    assert all(d.blur_cells <= perceiver.config.detector.max_blur_cells for d in dets.detections)
+def test_blurred_corners_are_less_certain(scene, perceiver):
+    """5 px of motion blur on 5 px cells: what is still estimated is accurate, with a larger
+    reported uncertainty than the sharp frame's (blurred corners count as noisier)."""
+    truth = place_cubes(scene, np.random.default_rng(1))
+    sharp_image = scene.render(CAM)
+    sharp = perceiver.observe(sharp_image)
+    blurred = perceiver.observe(cv2.blur(sharp_image, (5, 1)))
+    assert set(sharp.objects) == set(CUBES)
+    assert blurred.objects, {n: m.message for n, m in blurred.missing.items()}
+    for name, obs in blurred.objects.items():
+        assert_within(obs.T_base_obj, truth[name], name)
+        assert obs.support == "table"
+        assert obs.rotation_std_deg > sharp.objects[name].rotation_std_deg
+    sharp_blur = [d.blur_px for d in sharp.detections.detections]
+    blur = [d.blur_px for d in blurred.detections.detections]
+    assert np.median(blur) > np.median(sharp_blur) + 1.5, (sharp_blur, blur)
 
 
 def test_unconfigured_tag_is_ignored_and_reported(scene, perceiver):

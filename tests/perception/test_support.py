@@ -167,6 +167,15 @@ def test_a_held_cube_is_not_pulled_onto_the_table(camera):
     T_tilt = make_transform(rot_x(np.radians(8.0)), [0.0, 0.0, H + 0.003])
     dets = [detection(camera, t, T_tilt) for t in LOWER.tags]
     assert estimate_frame(frame(camera, dets), [LOWER]).objects["lower"].support is None
+    # just picked: level, 4 mm and 1 cm up, three tags that agree. Their corners fit a cube on
+    # the table within a pixel, and one tag alone would fit it exactly (its xy shifts to make up
+    # the height), but three tags put its height within a millimetre: not resting
+    for lift in (0.004, 0.01):
+        T_up = make_transform(rot_z(-0.6), [0.01, 0.0, H + lift])
+        dets = [detection(camera, t, T_up, noise_px=0.1) for t in LOWER.tags]
+        obs = estimate_frame(frame(camera, dets), [LOWER]).objects["lower"]
+        assert obs.support is None and obs.tag_ids == (0, 1, 2)
+        assert abs(obs.T_base_obj[2, 3] - (H + lift)) < 0.001
 
 
 def test_two_disagreeing_tags_are_decided_by_the_support(camera):
@@ -186,11 +195,15 @@ def test_two_disagreeing_tags_are_decided_by_the_support(camera):
 def test_an_uncertain_free_single_tag_is_refused(camera):
     T = make_transform(rot_z(0.9), [0.03, -0.05, H])
     d = detection(camera, LOWER.tags[1], T, noise_px=0.15)
-    est = estimate_frame(frame(camera, [d]), [cube("lower", 0, None)])
+    # this side tag alone predicts ~2.7 mm: a 2 mm gate refuses it, the resting fit accepts it
+    tight = FusionConfig(max_position_std=0.002)
+    est = estimate_frame(frame(camera, [d]), [cube("lower", 0, None)], config=tight)
     miss = est.missing["lower"]
     assert miss.status is ObservationStatus.UNCERTAIN and "pose uncertainty" in miss.message
+    assert estimate_frame(frame(camera, [d]), [LOWER], config=tight).objects["lower"].support
     # the support prior off: the same as an object without a resting spec
-    est = estimate_frame(frame(camera, [d]), [LOWER], support=SupportConfig(enabled=False))
+    off = SupportConfig(enabled=False)
+    est = estimate_frame(frame(camera, [d]), [LOWER], config=tight, support=off)
     assert est.missing["lower"].status in (ObservationStatus.UNCERTAIN, ObservationStatus.AMBIGUOUS)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from league_ms.envs.skill_env import make_task_env
+from league_ms.envs.factory import make_task_env
 from league_ms.perception import Perceiver, PerceptionConfig, load_perception_config
 from league_ms.perception.geometry import pose_distance
 from league_ms.real.bindings import SyncBindings, required_objects, resolve_bindings

@@ -68,8 +68,9 @@ def test_one_occluded_tag_is_covered_by_the_others(stack_world, clean):
 @pytest.mark.parametrize("length", [3, 5, 9, 25])
 def test_motion_blur_never_gives_a_wrong_pose(stack_world, clean, length):
     """Horizontal blur over `length` px (a tag cell is 4-8 px here): what is estimated is
-    accurate, what is not is reported (blurred past the gate, or not even found), and then the
-    sync refuses."""
+    accurate (on its support, blurred corners counted as noisier), what is not is reported with
+    the reason (blurred past the gate, too uncertain, or not even found), and then the sync
+    refuses."""
     w = stack_world
     image, _ = clean
     kernel = np.zeros((length, length), np.float32)
@@ -77,18 +78,20 @@ def test_motion_blur_never_gives_a_wrong_pose(stack_world, clean, length):
     blurred = cv2.filter2D(image, -1, kernel)
     est = w.perceiver.perceive([blurred] * 3)
     w.assert_estimate_accurate(est)  # whatever is estimated is right
-    if length == 3:
-        assert not est.missing
-        return
-    assert est.missing
-    if length >= 9:
+    if length <= 5:
+        assert not est.missing, {n: m.message for n, m in est.missing.items()}
+    if length >= 25:
         assert set(est.missing) == {"cube1", "cube2", "cube3", "target"}
+    reasons = ("blurred", "not detected", "pose uncertainty", "edge contrasts", "two poses")
     for miss in est.missing.values():
-        assert "edges rise over" in miss.message or "not detected" in miss.message, miss.message
-    if length == 5:  # just past the gate: rejected by the blur gate, by name
-        assert any("edges rise over" in m.message for m in est.missing.values())
-    with pytest.raises(MissingTaskObjectError):
-        sync(w.plan, est, w.bindings, w.real.state())
+        assert any(r in miss.message for r in reasons), miss.message
+    if est.missing:
+        with pytest.raises(MissingTaskObjectError):
+            sync(w.plan, est, w.bindings, w.real.state())
+    else:
+        sharp = w.perceiver.perceive([image] * 3)
+        for name, obj in est.objects.items():  # blurred corners are reported less certain
+            assert obj.rotation_std_deg >= sharp.objects[name].rotation_std_deg
 
 
 def test_wrong_tag_ids_are_reported_not_used(stack_world, clean):
