@@ -1,7 +1,7 @@
 """AprilTag tag36h11 images in the official orientation, and the tag frame used everywhere.
 
 OpenCV's `DICT_APRILTAG_36h11` holds the same 587 codes as the official AprilTag images, but each
-image rotated by 180 degrees (shared/notes/motion-and-apriltag.md §2.2). We generate with OpenCV and
+image rotated by 180 degrees (checked below against the detector). We generate with OpenCV and
 rotate back, so the bitmaps equal the official `apriltag-imgs` tag36h11 PNGs; `verify_tag_bitmap`
 checks that with the AprilTag detector itself (decoded id + the documented corner order).
 

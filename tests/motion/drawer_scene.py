@@ -1,6 +1,6 @@
 """A procedural cabinet (prismatic drawer, revolute lid) and a cube on the table, for motion tests.
 
-Adapted from shared/notes/examples/custom_drawer_env.py: it gives the motion primitive an
+It gives the motion primitive an
 articulation whose links move with their joints, next to a free actor, without asset downloads.
 Registered as `MotionDrawerCube-v0` so it cannot clash with task envs of the same shape.
 """
