@@ -1,7 +1,7 @@
 """A procedural cabinet (prismatic drawer, revolute lid) and a cube on the table, for motion tests.
 
-It gives the motion primitive an
-articulation whose links move with their joints, next to a free actor, without asset downloads.
+It gives the motion primitive an articulation whose links move with their joints, next to a free
+actor, without asset downloads.
 Registered as `MotionDrawerCube-v0` so it cannot clash with task envs of the same shape.
 """
 
