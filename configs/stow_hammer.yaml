@@ -1,25 +1,3 @@
-# LEAGUE on StowHammer: Alg. 1 / Alg. 2 hyper-parameters (override with --set KEY=VALUE).
-goal: train
-seed: 0
-execution:
-  horizon: 80
-  on_failure: end
-  verify: full
-  approach: motion       # transition primitive: motion (OMPL, scripted fallback) | scripted | none
-  approach_height: 0.04
-curriculum:
-  episodes_per_round: 4
-  train_steps: 4000
-  max_rounds: 200
-  budget_steps: 400000
-  workers: 2
-sac:
-  hidden: [256, 256]
-  gamma: 0.9
-  batch_size: 256
-  learning_starts: 1000
-  updates_per_step: 0.5
-  buffer_size: 200000
-eval:
-  episodes: 8
-  every_rounds: 2
+# LEAGUE on StowHammer: the project's defaults (league_ms/league/config.py, LeagueConfig) unchanged.
+# Override any key from the CLI: --set curriculum.train_steps=2000
+{}

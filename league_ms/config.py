@@ -6,6 +6,9 @@
 Unknown keys, wrong types and malformed YAML are refused (`ConfigError`), never half-loaded. Nested
 dataclasses are filled from nested mappings; a field may be a dataclass, a scalar (bool, int, float,
 str), `X | None`, a tuple/list of scalars, or a `dict[str, scalar]`.
+
+A YAML table merges into its field's default key by key (so `sac: {gamma: 0.95}` keeps the rest of
+`LeagueConfig.sac`'s default, not of a bare `SACConfig()`); a list or a dict replaces the default.
 """
 
 from __future__ import annotations
@@ -87,7 +90,20 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported field type {tp}")
 
 
-def _build(cls: type[T], node: yaml.MappingNode, file: str, prefix: str = "") -> T:
+def _default(f: dataclasses.Field, base: Any) -> Any:
+    """The value a nested table merges into: the enclosing default's, else the field's own."""
+    if base is not None:
+        return getattr(base, f.name)
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def _build(
+    cls: type[T], node: yaml.MappingNode, file: str, prefix: str = "", base: Any = None
+) -> T:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     values: dict[str, Any] = {}
@@ -101,9 +117,13 @@ def _build(cls: type[T], node: yaml.MappingNode, file: str, prefix: str = "") ->
             )
         if key in values:
             raise ConfigError(f"{_where(file, key_node)}: key '{path}' is given twice")
-        values[key] = _convert(hints[key], value_node, file, path)
+        if dataclasses.is_dataclass(hints[key]) and isinstance(value_node, yaml.MappingNode):
+            default = _default(fields[key], base)
+            values[key] = _build(hints[key], value_node, file, path, default)
+        else:
+            values[key] = _convert(hints[key], value_node, file, path)
     try:
-        return cls(**values)
+        return dataclasses.replace(base, **values) if base is not None else cls(**values)
     except TypeError as e:  # a required field is missing
         raise ConfigError(f"{_where(file, node)}: {prefix or cls.__name__}: {e}") from None
     except ValueError as e:  # the dataclass' own validation

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import pytest
+import yaml
 
 from league_ms.config import (
     ConfigError,
@@ -12,7 +14,9 @@ from league_ms.config import (
     dump_config,
     load_config,
     parse_config,
+    to_dict,
 )
+from league_ms.league.config import SKILL_SAC, LeagueConfig
 
 
 @dataclass(frozen=True)
@@ -152,3 +156,45 @@ def test_override_validation_names_the_key_and_value() -> None:
         apply_overrides(LeagueConfig(), {"sac.gamma": 7.5}, "--set")
     with pytest.raises(ConfigError, match=r"'workers' is a single value, not a section"):
         apply_overrides(LeagueConfig(), {"curriculum.workers.x": 1}, "--set")
+
+
+@dataclass(frozen=True)
+class WithDefault:
+    inner: Inner = field(default_factory=lambda: Inner(lr=0.5, hidden=(8,)))
+
+
+def test_a_table_merges_into_its_fields_default() -> None:
+    # `inner:` keeps the field default's hidden, not the bare Inner() one
+    assert parse_config("inner:\n  lr: 2\n", WithDefault).inner == Inner(lr=2.0, hidden=(8,))
+    assert parse_config("{}", WithDefault).inner == Inner(lr=0.5, hidden=(8,))
+    with pytest.raises(ConfigError, match=r"<string>:2: unknown key 'inner.lr2'"):
+        parse_config("inner:\n  lr2: 2\n", WithDefault)
+    league = parse_config("sac:\n  gamma: 0.95\n", LeagueConfig)
+    assert league.sac == replace(SKILL_SAC, gamma=0.95)
+
+
+def _leaves(node: dict, prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in node.items():
+        if isinstance(value, dict):
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml")),
+    ids=lambda p: p.name,
+)
+def test_task_configs_list_only_what_differs_from_the_defaults(path) -> None:
+    defaults = to_dict(LeagueConfig())
+    same = []
+    for key, value in _leaves(yaml.safe_load(path.read_text()) or {}).items():
+        default: object = defaults
+        for part in key.split("."):
+            default = default[part]  # type: ignore[index]
+        if value == default or (isinstance(default, tuple) and tuple(value) == default):
+            same.append(key)
+    assert not same, f"{path} repeats defaults: {same}"

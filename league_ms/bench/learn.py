@@ -27,8 +27,8 @@ from typing import Any
 import torch
 from rich.console import Console
 from rich.table import Table
-from torch import nn
 
+from league_ms.bench.learn_peer import ReferencePPO, ReferenceSAC
 from league_ms.skills.ppo import PPO, PPOBatch, PPOConfig, train_ppo
 from league_ms.skills.replay_buffer import ReplayBuffer
 from league_ms.skills.sac import SAC, SACConfig, train_sac
@@ -45,8 +45,8 @@ class BenchLearnConfig:
     """torch device of the learners"""
     threads: int | None = 1
     """torch intra-op threads (None keeps torch's default). 1 by default: on this 2-core machine
-    the learner shares the cores with env workers, and measured 2-thread rates collapse by 5-20x
-    once the cores are oversubscribed, while 1-thread rates degrade gracefully"""
+    the learner shares the cores with env workers, and 2-thread rates collapse once the cores
+    are oversubscribed, while 1-thread rates degrade gracefully"""
     obs_dim: int = 42
     """observation size of the throughput networks (PickCube's state obs is 42)"""
     act_dim: int = 5
@@ -74,103 +74,6 @@ class BenchLearnConfig:
     """if set, write all results as JSON to this path"""
     plot: str | None = None
     """if set, write the toy learning curves as PNG to this path"""
-
-
-# --------------------------------------------------------------------------- reference loops
-
-
-class _ReferenceSAC:
-    """The plain-torch SAC update a CleanRL-style script would write (the baseline)."""
-
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], device: str) -> None:
-        def net(i: int, o: int) -> nn.Sequential:
-            layers: list[nn.Module] = []
-            for h in hidden:
-                layers += [nn.Linear(i, h), nn.ReLU()]
-                i = h
-            return nn.Sequential(*layers, nn.Linear(i, o)).to(device)
-
-        self.act_dim = act_dim
-        self.actor = net(obs_dim, 2 * act_dim)
-        self.q1, self.q2 = net(obs_dim + act_dim, 1), net(obs_dim + act_dim, 1)
-        self.q1_t, self.q2_t = net(obs_dim + act_dim, 1), net(obs_dim + act_dim, 1)
-        self.q1_t.load_state_dict(self.q1.state_dict())
-        self.q2_t.load_state_dict(self.q2.state_dict())
-        self.q_opt = torch.optim.Adam([*self.q1.parameters(), *self.q2.parameters()], lr=3e-4)
-        self.pi_opt = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
-        self.log_alpha = torch.zeros(1, requires_grad=True, device=device)
-        self.a_opt = torch.optim.Adam([self.log_alpha], lr=3e-4)
-
-    def _sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, log_std = self.actor(obs).split(self.act_dim, -1)
-        log_std = -5 + 3.5 * (torch.tanh(log_std) + 1)
-        normal = torch.distributions.Normal(mean, log_std.exp())
-        u = normal.rsample()
-        a = torch.tanh(u)
-        logp = (normal.log_prob(u) - torch.log(1 - a.pow(2) + 1e-6)).sum(-1)
-        return a, logp
-
-    def update(self, obs, act, rew, nobs, term) -> None:  # type: ignore[no-untyped-def]
-        alpha = self.log_alpha.exp().detach()
-        with torch.no_grad():
-            na, nlogp = self._sample(nobs)
-            x = torch.cat([nobs, na], -1)
-            nq = torch.min(self.q1_t(x), self.q2_t(x)).view(-1) - alpha * nlogp
-            target = rew + 0.99 * (1 - term) * nq
-        x = torch.cat([obs, act], -1)
-        q_loss = ((self.q1(x).view(-1) - target) ** 2).mean() + (
-            (self.q2(x).view(-1) - target) ** 2
-        ).mean()
-        self.q_opt.zero_grad()
-        q_loss.backward()
-        self.q_opt.step()
-        pa, logp = self._sample(obs)
-        x = torch.cat([obs, pa], -1)
-        pi_loss = (alpha * logp - torch.min(self.q1(x), self.q2(x)).view(-1)).mean()
-        self.pi_opt.zero_grad()
-        pi_loss.backward()
-        self.pi_opt.step()
-        a_loss = (-self.log_alpha.exp() * (logp.detach() - self.act_dim)).mean()
-        self.a_opt.zero_grad()
-        a_loss.backward()
-        self.a_opt.step()
-        for net, tgt in ((self.q1, self.q1_t), (self.q2, self.q2_t)):
-            for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
-                tp.data.copy_(0.005 * p.data + 0.995 * tp.data)
-
-
-class _ReferencePPO:
-    """CleanRL's continuous-action PPO minibatch step (tanh MLPs, one Adam, grad clipping)."""
-
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], device: str) -> None:
-        def net(i: int, o: int) -> nn.Sequential:
-            layers: list[nn.Module] = []
-            for h in hidden:
-                layers += [nn.Linear(i, h), nn.Tanh()]
-                i = h
-            return nn.Sequential(*layers, nn.Linear(i, o)).to(device)
-
-        self.actor_mean, self.critic = net(obs_dim, act_dim), net(obs_dim, 1)
-        self.logstd = nn.Parameter(torch.full((1, act_dim), -0.5, device=device))
-        self.params = [*self.actor_mean.parameters(), *self.critic.parameters(), self.logstd]
-        self.opt = torch.optim.Adam(self.params, lr=3e-4, eps=1e-5)
-
-    def update(self, obs, act, old_logp, adv, ret) -> None:  # type: ignore[no-untyped-def]
-        mean = self.actor_mean(obs)
-        dist = torch.distributions.Normal(mean, self.logstd.expand_as(mean).exp())
-        logp = dist.log_prob(act).sum(1)
-        ratio = (logp - old_logp).exp()
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        pg = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 0.8, 1.2)).mean()
-        v_loss = 0.5 * ((self.critic(obs).view(-1) - ret) ** 2).mean()
-        loss = pg - 0.0 * dist.entropy().sum(1).mean() + 0.5 * v_loss
-        self.opt.zero_grad()
-        loss.backward()
-        nn.utils.clip_grad_norm_(self.params, 0.5)
-        self.opt.step()
-
-
-# --------------------------------------------------------------------------- throughput
 
 
 def _rate(step: Callable[[], Any], seconds: float, device: torch.device) -> float:
@@ -221,7 +124,7 @@ def learner_throughput(cfg: BenchLearnConfig) -> dict[str, Any]:
         (torch.rand(n, generator=g) < 0.05).float().to(dev),
     )
     sac = SAC(d, a, SACConfig(hidden=cfg.hidden, batch_size=cfg.batch_size, seed=cfg.seed), dev)
-    ref_sac = _ReferenceSAC(d, a, cfg.hidden, cfg.device)
+    ref_sac = ReferenceSAC(d, a, cfg.hidden, cfg.device)
 
     def ours_sac() -> None:
         sac.update(buf.sample(cfg.batch_size))
@@ -230,7 +133,7 @@ def learner_throughput(cfg: BenchLearnConfig) -> dict[str, Any]:
         b = buf.sample(cfg.batch_size)
         ref_sac.update(b.obs, b.action, b.reward, b.next_obs, b.terminated)
 
-    mlp_net = _ReferenceSAC(d, a, cfg.hidden, cfg.device).q1
+    mlp_net = ReferenceSAC(d, a, cfg.hidden, cfg.device).q1
     mlp_opt = torch.optim.Adam(mlp_net.parameters(), lr=3e-4)
 
     def one_mlp() -> None:
@@ -242,7 +145,7 @@ def learner_throughput(cfg: BenchLearnConfig) -> dict[str, Any]:
 
     m = cfg.ppo_minibatch
     ppo = PPO(d, a, PPOConfig(hidden=cfg.hidden, seed=cfg.seed), dev)
-    ref_ppo = _ReferencePPO(d, a, cfg.hidden, cfg.device)
+    ref_ppo = ReferencePPO(d, a, cfg.hidden, cfg.device)
     rows = 32 * m
     obs = torch.randn(rows, d, generator=g).to(dev)
     act = torch.randn(rows, a, generator=g).to(dev)
@@ -413,19 +316,7 @@ def _fmt(x: float | None, unit: str = "") -> str:
     return f"{x:,.0f}{unit}" if abs(x) >= 100 else f"{x:.1f}{unit}"
 
 
-def main(cfg: BenchLearnConfig) -> dict[str, Any]:
-    """Run the benchmark; print the tables, optionally write JSON and the curve PNG."""
-    if cfg.threads is not None:
-        torch.set_num_threads(cfg.threads)
-    console = Console()
-    results: dict[str, Any] = {
-        "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
-        "torch_threads": torch.get_num_threads(),
-        "torch_version": torch.__version__,
-    }
-    with console.status("bench learn: learner throughput"):
-        rates = learner_throughput(cfg)
-    results["throughput"] = rates
+def _throughput_table(cfg: BenchLearnConfig, rates: dict[str, Any]) -> Table:
     hid = "x".join(map(str, cfg.hidden))
     table = Table(
         title=f"bench learn: updates/s on {cfg.device} ({torch.get_num_threads()} threads), "
@@ -455,47 +346,72 @@ def main(cfg: BenchLearnConfig) -> dict[str, Any]:
         _fmt(rates["single_mlp_steps_per_s"]),
         "",
     )
-    console.print(table)
+    return table
+
+
+def _toy_runs(cfg: BenchLearnConfig, console: Console) -> list[Any]:
+    toy_cfg = PointReachConfig(num_envs=16, horizon=30)
+    runs = []
+    with console.status("bench learn: toy SAC"):
+        runs.append(
+            time_to_success(
+                lambda: PointReach(toy_cfg, seed=cfg.seed),
+                "sac",
+                SACConfig(**{**TOY_SAC.__dict__, "seed": cfg.seed}),
+                cfg.toy_sac_steps,
+                cfg.thresholds,
+                log_every=1_000,
+            )
+        )
+    ppo_env = PointReachConfig(num_envs=64, horizon=30)
+    with console.status("bench learn: toy PPO"):
+        runs.append(
+            time_to_success(
+                lambda: PointReach(ppo_env, seed=cfg.seed),
+                "ppo",
+                PPOConfig(**{**TOY_PPO.__dict__, "seed": cfg.seed}),
+                cfg.toy_ppo_steps,
+                cfg.thresholds,
+            )
+        )
+    return runs
+
+
+def _toy_table(cfg: BenchLearnConfig, runs: list[Any]) -> Table:
+    toy = Table(title="bench learn: time to success on PointReach-2D (training episodes)")
+    toy.add_column("algo")
+    toy.add_column("envs", justify="right")
+    for thr in cfg.thresholds:
+        toy.add_column(f"steps to {thr:.0%}", justify="right")
+        toy.add_column(f"s to {thr:.0%}", justify="right")
+    toy.add_column("final success", justify="right")
+    for r, envs in zip(runs, (16, 64), strict=True):
+        cells = []
+        for k in r.env_steps_to:
+            cells += [_fmt(r.env_steps_to[k]), _fmt(r.seconds_to[k], " s")]
+        toy.add_row(r.algorithm.upper(), str(envs), *cells, f"{r.final_success_rate:.2f}")
+    return toy
+
+
+def main(cfg: BenchLearnConfig) -> dict[str, Any]:
+    """Run the benchmark; print the tables, optionally write JSON and the curve PNG."""
+    if cfg.threads is not None:
+        torch.set_num_threads(cfg.threads)
+    console = Console()
+    results: dict[str, Any] = {
+        "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
+        "torch_threads": torch.get_num_threads(),
+        "torch_version": torch.__version__,
+    }
+    with console.status("bench learn: learner throughput"):
+        rates = learner_throughput(cfg)
+    results["throughput"] = rates
+    console.print(_throughput_table(cfg, rates))
 
     if cfg.toy:
-        toy_cfg = PointReachConfig(num_envs=16, horizon=30)
-        runs = []
-        with console.status("bench learn: toy SAC"):
-            runs.append(
-                time_to_success(
-                    lambda: PointReach(toy_cfg, seed=cfg.seed),
-                    "sac",
-                    SACConfig(**{**TOY_SAC.__dict__, "seed": cfg.seed}),
-                    cfg.toy_sac_steps,
-                    cfg.thresholds,
-                    log_every=1_000,
-                )
-            )
-        ppo_env = PointReachConfig(num_envs=64, horizon=30)
-        with console.status("bench learn: toy PPO"):
-            runs.append(
-                time_to_success(
-                    lambda: PointReach(ppo_env, seed=cfg.seed),
-                    "ppo",
-                    PPOConfig(**{**TOY_PPO.__dict__, "seed": cfg.seed}),
-                    cfg.toy_ppo_steps,
-                    cfg.thresholds,
-                )
-            )
+        runs = _toy_runs(cfg, console)
         results["toy"] = [asdict(r) for r in runs]
-        toy = Table(title="bench learn: time to success on PointReach-2D (training episodes)")
-        toy.add_column("algo")
-        toy.add_column("envs", justify="right")
-        for thr in cfg.thresholds:
-            toy.add_column(f"steps to {thr:.0%}", justify="right")
-            toy.add_column(f"s to {thr:.0%}", justify="right")
-        toy.add_column("final success", justify="right")
-        for r, envs in zip(runs, (16, 64), strict=True):
-            cells = []
-            for k in r.env_steps_to:
-                cells += [_fmt(r.env_steps_to[k]), _fmt(r.seconds_to[k], " s")]
-            toy.add_row(r.algorithm.upper(), str(envs), *cells, f"{r.final_success_rate:.2f}")
-        console.print(toy)
+        console.print(_toy_table(cfg, runs))
         if cfg.plot:
             console.print(f"learning curves -> {plot_curves(runs, cfg.plot, 'PointReach-2D')}")
     if cfg.out:

@@ -70,10 +70,10 @@ def _error(env: Any, spec: Any, goal: Any, args: torch.Tensor) -> tuple[float, f
 
 def bench_task(task: str, cfg: BenchPrimitivesConfig) -> list[dict[str, Any]]:
     import tasks as _  # noqa: F401  (registers the envs)
+    from league_ms.constants import APPROACH_HEIGHT
     from league_ms.envs.factory import make_task_env
     from league_ms.envs.primitives import make_primitive
     from league_ms.envs.start_pool import CollectConfig, collect_start_states
-    from league_ms.envs.transitions import APPROACH_HEIGHT
 
     env = make_task_env(task)
     rows = []

@@ -2,9 +2,9 @@
 
 Every builder adds render visuals only when the scene can render (`scene.can_render()`): with
 `render_backend="none"` there is no render system, and creating a `sapien.render.RenderMaterial`
-would need a Vulkan device anyway (DESIGN.md). Geometry is identical in every parallel env, so each
-piece is built once per reconfiguration and moved per episode with `set_pose`, which keeps resets
-cheap (ManiSkill's PegInsertionSide rebuilds its scene on every reset and runs ~4x slower).
+would need a Vulkan device anyway. Geometry is identical in every parallel env, so each piece is
+built once per reconfiguration and moved per episode with `set_pose`, which keeps resets cheap
+(ManiSkill's PegInsertionSide rebuilds its scene on every reset: `league-ms bench sim`).
 """
 
 from __future__ import annotations

@@ -12,9 +12,10 @@ along the robot-base axes, rotation about base-aligned axes through the TCP, so 
 about the base's vertical axis. Scaling (normalised actions in [-1, 1]): translation 0.1 m per unit
 and step; rotation 0.1 rad per unit and step; gripper +1 open, -1 closed.
 
-Sign quirk (DESIGN.md, measured in 3.0.1): the controller scales rotations by `rot_lower` = -0.1, so
-+1 on a rotation channel rotates by -0.1 rad. `YAW_SIGN` undoes it, so +1 on our dyaw channel turns
-the gripper counter-clockwise (positive yaw about +z), as a robosuite user expects.
+Sign quirk (ManiSkill 3.0.1, pinned by tests/envs): the controller scales rotations by
+`rot_lower` = -0.1, so +1 on a rotation channel rotates by -0.1 rad. `YAW_SIGN` undoes it, so +1
+on our dyaw channel turns the gripper counter-clockwise (positive yaw about +z), as a robosuite
+user expects.
 """
 
 from __future__ import annotations
@@ -91,10 +92,10 @@ def limit_target_lead(
     Why: the target variant integrates deltas on the previous *target*, and when the arm cannot
     follow (IK fails at the edge of the workspace, or the hand is blocked) the target keeps
     moving: a policy pushing one way for a few steps leaves it metres away, the arm freezes
-    where IK last succeeded, and undoing it takes as many steps again (measured: 2.8 m ahead
-    after 40 steps of a learned Place). A free arm lags its target by a few cm, so the limit
-    only acts on a target that has already left the arm behind; it pulls such a target back
-    toward the TCP by at most one step's translation (the action stays in [-1, 1]).
+    where IK last succeeded, and undoing it takes as many steps again. A free arm lags its
+    target by a few cm, so the limit only acts on a target that has already left the arm
+    behind; it pulls such a target back toward the TCP by at most one step's translation (the
+    action stays in [-1, 1]).
     """
     new_target = target_pos + ee_action[:, :3] * POS_SCALE
     lead = new_target - tcp_pos

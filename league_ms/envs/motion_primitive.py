@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
 from league_ms.envs.primitives import PrimitiveStats, ScriptedPrimitive, _args, run_to_end
-from league_ms.envs.transitions import APPROACH_HEIGHT, SAFE_HEIGHT, TransitionGoal
+from league_ms.envs.transitions import SAFE_HEIGHT, TransitionGoal
 
 LIFT = 0.05
 """A carry first lifts the held object this far straight up (m); an approach that starts below

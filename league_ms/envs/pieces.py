@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import sapien
 import torch
@@ -180,35 +181,13 @@ class DrawerCabinet:
         self.articulation.set_qvel(torch.zeros_like(qpos))
 
 
-def build_drawer_cabinet(
-    scene: ManiSkillScene,
-    name: str,
-    geometry: DrawerCabinetGeometry,
-    carcass_color: Color,
-    drawer_color: Color,
-    initial_pose: sapien.Pose,
-) -> DrawerCabinet:
-    """A fixed-root articulation: carcass (root) + drawer (prismatic along the carcass -x)."""
-    g = geometry
-    render = scene.can_render()
-    ab = scene.create_articulation_builder()
-    ab.initial_pose = initial_pose
-    body = ab.create_link_builder()
-    body.set_name(f"{name}_carcass")
-    dx, wy, h, t = g.half_depth, g.half_width, g.height, g.plate
+def _drawer_boxes(drawer: Any, g: DrawerCabinetGeometry, drawer_color: Color, render: bool) -> None:
+    """The drawer link's tray (floor, back and side walls), front plate and handle."""
+    dx, wy, t = g.half_depth, g.half_width, g.plate
 
     def box(link, half, centre, color):
         add_box(link, half, sapien.Pose(p=list(centre)), color=color, render=render)
 
-    box(body, (dx, wy, t / 2), (0, 0, t / 2), carcass_color)  # bottom
-    box(body, (dx, wy, t / 2), (0, 0, h - t / 2), carcass_color)  # top
-    side_half = (dx, t / 2, h / 2 - t)
-    box(body, side_half, (0, wy - t / 2, h / 2), carcass_color)
-    box(body, side_half, (0, -wy + t / 2, h / 2), carcass_color)
-    box(body, (t / 2, wy - t, h / 2 - t), (dx - t / 2, 0, h / 2), carcass_color)  # back
-
-    drawer = ab.create_link_builder(body)
-    drawer.set_name(f"{name}_drawer")
     x_in = -dx + g.front_thickness  # inner face of the drawer front
     w2 = g.tray_width / 2
     fz = (g.floor_bottom + g.floor_top) / 2
@@ -250,6 +229,38 @@ def build_drawer_cabinet(
             (-dx - g.handle_standoff / 2, sign * (g.handle_length / 2 - b / 2), g.handle_height),
             handle_color,
         )
+
+
+def build_drawer_cabinet(
+    scene: ManiSkillScene,
+    name: str,
+    geometry: DrawerCabinetGeometry,
+    carcass_color: Color,
+    drawer_color: Color,
+    initial_pose: sapien.Pose,
+) -> DrawerCabinet:
+    """A fixed-root articulation: carcass (root) + drawer (prismatic along the carcass -x)."""
+    g = geometry
+    render = scene.can_render()
+    ab = scene.create_articulation_builder()
+    ab.initial_pose = initial_pose
+    body = ab.create_link_builder()
+    body.set_name(f"{name}_carcass")
+    dx, wy, h, t = g.half_depth, g.half_width, g.height, g.plate
+
+    def box(link, half, centre, color):
+        add_box(link, half, sapien.Pose(p=list(centre)), color=color, render=render)
+
+    box(body, (dx, wy, t / 2), (0, 0, t / 2), carcass_color)  # bottom
+    box(body, (dx, wy, t / 2), (0, 0, h - t / 2), carcass_color)  # top
+    side_half = (dx, t / 2, h / 2 - t)
+    box(body, side_half, (0, wy - t / 2, h / 2), carcass_color)
+    box(body, side_half, (0, -wy + t / 2, h / 2), carcass_color)
+    box(body, (t / 2, wy - t, h / 2 - t), (dx - t / 2, 0, h / 2), carcass_color)  # back
+
+    drawer = ab.create_link_builder(body)
+    drawer.set_name(f"{name}_drawer")
+    _drawer_boxes(drawer, g, drawer_color, render)
     drawer.set_joint_name(f"{name}_drawer_joint")
     drawer.set_joint_properties(
         "prismatic",

@@ -23,15 +23,16 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Collection
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import torch
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
 from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
-from league_ms.envs.transitions import APPROACH_HEIGHT, TransitionGoal
+from league_ms.envs.transitions import TransitionGoal
 
 if TYPE_CHECKING:  # the OMPL primitive imports this module
     from league_ms.envs.motion_primitive import MotionPrimitive
@@ -236,27 +237,18 @@ def make_primitive(
 
 class Primitives:
     """The transition primitive of every lifted operator, built on first use, run as per-env
-    phases (Alg. 2). Operators in `skip` run without one (an ablation)."""
+    phases (Alg. 2). `spec_of(operator)` says how each runs: an object with `primitive` (a mode
+    of PRIMITIVE_MODES) and `approach_height` (league_ms.league.execution.OperatorSpec)."""
 
-    def __init__(
-        self,
-        mode: str,
-        height: float = APPROACH_HEIGHT,
-        skip: Collection[str] = (),
-        seed: int = 0,
-        max_steps: int = 80,
-    ) -> None:
-        if mode not in PRIMITIVE_MODES:
-            raise ValueError(f"primitive mode must be one of {PRIMITIVE_MODES}, got {mode!r}")
-        self.mode, self.height, self.skip = mode, height, frozenset(skip)
-        self.seed, self.max_steps = seed, max_steps
+    def __init__(self, spec_of: Callable[[str], Any], seed: int = 0, max_steps: int = 80) -> None:
+        self.spec_of, self.seed, self.max_steps = spec_of, seed, max_steps
         self._by_operator: dict[str, ScriptedPrimitive | MotionPrimitive | None] = {}
 
     def get(self, env: Any, operator: str) -> ScriptedPrimitive | MotionPrimitive | None:
         if operator not in self._by_operator:
-            mode = "none" if operator in self.skip else self.mode
+            spec = self.spec_of(operator)
             self._by_operator[operator] = make_primitive(
-                env, operator, mode, self.height, self.max_steps, self.seed
+                env, operator, spec.primitive, spec.approach_height, self.max_steps, self.seed
             )
         return self._by_operator[operator]
 

@@ -36,12 +36,12 @@ from typing import Any
 
 import torch
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
 from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.extract import SkillEnvError, SkillObservation
 from league_ms.envs.primitives import make_primitive
 from league_ms.envs.start_pool import StartStateError, StartStatePool
-from league_ms.envs.transitions import APPROACH_HEIGHT
 from league_ms.skills.vec_env import StepResult
 
 
@@ -68,6 +68,10 @@ class ApproachMode(str, enum.Enum):
     """`MotionPrimitive`: an OMPL joint path (league_ms.motion), scripted where planning fails."""
 
 
+SKILL_ACTION_BOUND = (0.25, 0.25, 0.25, 0.5, 1.0)
+"""|a| per 5-DoF action dimension a skill may command (x, y, z, yaw, gripper; of [-1, 1])."""
+
+
 @dataclass
 class SkillEnvConfig:
     """One lifted operator as an RL environment."""
@@ -92,7 +96,7 @@ class SkillEnvConfig:
     """Distance of the primitive's end from the object or placement position (m; paper: 0.04)."""
     approach_max_steps: int = 80
     """Control steps the scripted primitive may take before giving up (the env stays put)."""
-    action_bound: tuple[float, float, float, float, float] = (0.25, 0.25, 0.25, 0.5, 1.0)
+    action_bound: tuple[float, float, float, float, float] = SKILL_ACTION_BOUND
     """Per-channel bound b of the skill's action box [-b, b] inside the 5-DoF box [-1, 1].
 
     The 5-DoF controller moves its target up to 0.1 m per step (2 m/s at 20 Hz), far faster
@@ -107,10 +111,8 @@ class SkillEnvConfig:
     sampling: str = "uniform"
     """How resets draw pool rows. "uniform": every row alike. "balanced": every ground operator
     of the pool alike (a row's weight is 1 / its ground operator's row count), so an instance
-    whose failures are rare in the pool is trained as often as a frequent one. It also favours
-    rare failures of easy instances: in the shipped StackAtTarget run, Place(cube2, table) held
-    4 of 70 Place failure states and got a third of the resets, the stacking Place(cube2, cube1)
-    28 of 70 and a third too (uniform: 40%)."""
+    whose failures are rare in the pool is trained as often as a frequent one (which also
+    favours rare failures of easy instances)."""
     autoreset: bool = True
     """Reset finished envs in the same step (the batched-env contract); off inside SkillGymEnv."""
 

@@ -377,19 +377,7 @@ def collect_start_states(
         if len(pool) - start_len >= n:
             for i in range(num):
                 runner.stop(i)
-        from league_ms.envs.plan_runner import START
-
-        lacking = sorted(
-            {
-                op.name
-                for i, op in zip(idx.tolist(), ops, strict=True)
-                if int(runner.phase[i]) == START and op.name not in waypoints
-            }
-        )
-        if lacking:
-            raise StartStateError(
-                f"no scripted skill for {lacking} on the way to {operator} in {type(env).__name__}"
-            )
+        _check_scripted(env, runner, idx, ops, waypoints, operator)
 
     def on_end(end) -> None:
         (runner.advance if end.effects else runner.stop)(end.env)
@@ -411,6 +399,20 @@ def collect_start_states(
             f"{type(env).__name__} (scripted skills failing, or {operator} rarely in the plan)"
         )
     return pool
+
+
+def _check_scripted(
+    env: Any, runner: Any, idx: torch.Tensor, ops: list[GroundOperator], have: Any, operator: str
+) -> None:
+    """Refuse a plan step that no scripted skill can run on the way to `operator`."""
+    from league_ms.envs.plan_runner import START
+
+    pairs = zip(idx.tolist(), ops, strict=True)
+    lacking = sorted({op.name for i, op in pairs if int(runner.phase[i]) == START} - set(have))
+    if lacking:
+        raise StartStateError(
+            f"no scripted skill for {lacking} on the way to {operator} in {type(env).__name__}"
+        )
 
 
 def approach_start_states(

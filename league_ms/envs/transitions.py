@@ -28,9 +28,6 @@ import torch
 from league_ms.envs import control
 from league_ms.envs.geometry import wrap_angle, yaw_of
 
-APPROACH_HEIGHT = 0.04
-"""Metres between the primitive's end and the object or placement position (the paper's 0.04)."""
-
 SAFE_HEIGHT = 0.14
 """Default transit height of the scripted primitive (m above the table): clear of every object
 that lies on the table in the tasks."""

@@ -1,4 +1,8 @@
-"""Typed configuration of a LEAGUE run (`configs/<task>.yaml`, overridable from the CLI)."""
+"""Typed configuration of a LEAGUE run (`configs/<task>.yaml`, overridable from the CLI).
+
+The defaults here are the ones the project's tasks use; `configs/<task>.yaml` lists only what
+differs for its task (a table there merges into these defaults key by key, a list replaces).
+"""
 
 from __future__ import annotations
 
@@ -17,9 +21,9 @@ class CurriculumConfig:
     """N: task executions per round; a skill that fails in any of them is trained (strict)."""
     train_steps: int = 4000
     """K: env steps of RL training per failing skill per round (summed over workers)."""
-    max_rounds: int = 100
+    max_rounds: int = 200
     """Stop after this many rounds even if not converged."""
-    budget_steps: int = 200_000
+    budget_steps: int = 400_000
     """Stop once executions + training have used this many env steps."""
     converge_rounds: int = 1
     """Converged = this many rounds in a row in which every skill succeeded in all N runs."""
@@ -48,8 +52,8 @@ class CurriculumConfig:
     rehearse_loaded: bool = True
     """Skills loaded from `init_skills` also pool the start states where they *succeeded*, so
     when one fails and is trained, its (empty) replay buffer fills from its usual starts as well
-    as the failure, and it keeps what it could do. Without it a loaded Pick retrained from one
-    failure state fell from proficiency 1.0 to 0.32 in one round."""
+    as the failure, and it keeps what it could do instead of collapsing onto that one failure
+    (docs/benchmarks.md)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -81,11 +85,11 @@ class CurriculumConfig:
 class EvalConfig:
     """Evaluation without learning: fixed seeds, per goal."""
 
-    episodes: int = 10
+    episodes: int = 8
     """E: episodes per goal."""
     seed: int = 10_000
     """Episode e of an evaluation resets with seed `seed + e` (the same in every round)."""
-    every_rounds: int = 1
+    every_rounds: int = 2
     """During training: evaluate on the training goal every this many rounds (0: never)."""
     goals: tuple[str, ...] = ()
     """Goals of `league-ms eval` (empty: every goal of the task)."""
@@ -103,6 +107,16 @@ class EvalConfig:
             raise ValueError(f"goals[{empty[0]}] is empty")
 
 
+SKILL_SAC = SACConfig(
+    hidden=(256, 256),
+    gamma=0.9,  # a skill's reward arrives within its horizon of 60-80 steps
+    buffer_size=200_000,
+    learning_starts=1000,
+    updates_per_step=0.5,
+)
+"""SAC of every learned skill (the generic `SACConfig()` defaults suit long flat tasks)."""
+
+
 @dataclass(frozen=True)
 class LeagueConfig:
     """A LEAGUE run: task, seed, execution (Alg. 2), curriculum (Alg. 1), learner, evaluation."""
@@ -118,7 +132,7 @@ class LeagueConfig:
     """Task envs per execution batch (> 1 needs the GPU backend)."""
     execution: ExecutionConfig = field(default_factory=ExecutionConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
-    sac: SACConfig = field(default_factory=SACConfig)
+    sac: SACConfig = field(default_factory=lambda: SKILL_SAC)
     eval: EvalConfig = field(default_factory=EvalConfig)
     init_skills: str | None = None
     """A skill library to start from (e.g. StowHammer skills for MakeCoffee, paper Fig. 7)."""

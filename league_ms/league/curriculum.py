@@ -33,8 +33,8 @@ from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import evaluate_goal, skill_proficiency
 from league_ms.league.execution import (
     ExecutionResult,
-    approach_settings,
     make_primitives,
+    operator_spec,
     try_solve_task,
 )
 from league_ms.league.runs import RunDir, RunError
@@ -101,7 +101,7 @@ def init_learners(
         else:
             sac_cfg = replace(cfg.sac, seed=cfg.sac.seed + cfg.seed * 1000 + len(extracts))
             # the policy acts inside the SkillEnv's action bounds, as every skill learner does
-            high = torch.tensor(_skill_env_config(cfg, op.name).action_bound)
+            high = torch.tensor(operator_spec(cfg.execution, op.name).action_bound)
             state.learners[op.name] = SAC(
                 extract.dim, control.ACTION_DIM, sac_cfg, env.device, -high, high
             )
@@ -121,14 +121,9 @@ def skill_policies(env: LeagueTaskEnv, cfg: LeagueConfig, state: CurriculumState
 
 
 def _skill_env_config(cfg: LeagueConfig, operator: str) -> SkillEnvConfig:
-    ex = cfg.execution
-    return SkillEnvConfig(
-        operator=operator,
-        horizon=ex.horizon,
+    return operator_spec(cfg.execution, operator).skill_env_config(
         reward_mode=cfg.curriculum.reward_mode,
         full_state=cfg.curriculum.full_state,
-        **approach_settings(ex, operator),
-        verify=ex.verify,
         sampling=cfg.curriculum.pool_sampling,
     )
 
@@ -341,54 +336,15 @@ def run_curriculum(
             t0 = time.perf_counter()
             state.round += 1
             # -- N task executions (Alg. 2), failures into D
-            results: list[ExecutionResult] = []
-            done = 0
-            while done < cur.episodes_per_round:  # exactly N episodes, whatever the batch size
-                n = env.num_envs
-                take = min(n, cur.episodes_per_round - done)
-                seeds = [cfg.seed * 1_000_000 + state.episodes + k for k in range(n)]
-                env.reset(seed=seeds if n > 1 else seeds[0])
-                mask = torch.arange(n, device=env.device) < take
-                res = try_solve_task(
-                    env,
-                    skills,
-                    cfg.execution,
-                    approaches,
-                    keep_success_states=bool(rehearse),
-                    mask=mask,
-                )
-                results.append(res)
-                state.episodes += take
-                state.env_steps += res.env_steps
-                state.steps["execution_policy"] += res.policy_steps
-                state.steps["execution_primitive"] += res.primitive_steps
-                done += take
+            results = _execute_round(env, skills, approaches, cfg, state, bool(rehearse))
             failures = [f for res in results for f in res.failures]
             planless = any(res.plan_errors for res in results)
             state.converged_streak = 0 if (failures or planless) else state.converged_streak + 1
             state.converged = state.converged_streak >= cur.converge_rounds
             # -- a loaded skill also pools the starts where it succeeds (rehearsal)
-            for a in (a for res in results for a in res.attempts):
-                if a.operator in rehearse and a.state is not None:
-                    pool = state.pools.setdefault(
-                        a.operator, StartStatePool.for_env(env, a.operator, max_size=cur.pool_size)
-                    )
-                    pool.add(a.state, [a.ground_op], approached=False, source="rehearse")
+            _pool_rehearsals(env, state, results, rehearse, cur.pool_size)
             # -- train every skill that failed at least once, from its failure states
-            trained: list[str] = []
-            for op in sorted({f.operator for f in failures} - set(cur.scripted) - set(cur.frozen)):
-                pool = state.pools.setdefault(
-                    op, StartStatePool.for_env(env, op, max_size=cur.pool_size)
-                )
-                for f in (f for f in failures if f.operator == op):
-                    pool.add(f.state, [f.ground_op], approached=False, source=f"round{state.round}")
-                policy, primitive = train_skill(
-                    cfg, op, pool, state.learners[op], buffers, False, skill_envs
-                )
-                state.env_steps += policy
-                state.steps["training_policy"] += policy
-                state.steps["training_primitive"] += primitive
-                trained.append(op)
+            trained = _train_failed(cfg, env, state, failures, buffers, skill_envs)
             state.wall_s += time.perf_counter() - t0
             record = _round_record(state.round, state, results, trained)
             record["primitives"] = approaches.stats()
@@ -404,11 +360,8 @@ def run_curriculum(
             save_skills(run, env, state, cur.full_state)
             save_state(run, state, buffers)
             bar.n = min(state.env_steps, cur.budget_steps)
-            bar.set_postfix(
-                round=state.round,
-                progress=f"{record['progress_mean']:.2f}",
-                failed=",".join(trained) or "-",
-            )
+            progress_mean, failed = f"{record['progress_mean']:.2f}", ",".join(trained) or "-"
+            bar.set_postfix(round=state.round, progress=progress_mean, failed=failed)
             bar.refresh()
             if on_round is not None:
                 on_round(record)
@@ -418,3 +371,70 @@ def run_curriculum(
         skill_envs.close()
         env.close()
     return state
+
+
+def _execute_round(
+    env: Any,
+    skills: dict[str, SkillPolicy],
+    approaches: Any,
+    cfg: LeagueConfig,
+    state: CurriculumState,
+    keep_success_states: bool,
+) -> list[ExecutionResult]:
+    """Exactly `episodes_per_round` task executions, whatever the batch size."""
+    cur = cfg.curriculum
+    results: list[ExecutionResult] = []
+    done = 0
+    while done < cur.episodes_per_round:
+        n = env.num_envs
+        take = min(n, cur.episodes_per_round - done)
+        seeds = [cfg.seed * 1_000_000 + state.episodes + k for k in range(n)]
+        env.reset(seed=seeds if n > 1 else seeds[0])
+        mask = torch.arange(n, device=env.device) < take
+        res = try_solve_task(env, skills, cfg.execution, approaches, keep_success_states, mask)
+        results.append(res)
+        state.episodes += take
+        state.env_steps += res.env_steps
+        state.steps["execution_policy"] += res.policy_steps
+        state.steps["execution_primitive"] += res.primitive_steps
+        done += take
+    return results
+
+
+def _pool_rehearsals(
+    env: Any,
+    state: CurriculumState,
+    results: list[ExecutionResult],
+    rehearse: set[str],
+    pool_size: int,
+) -> None:
+    for a in (a for res in results for a in res.attempts):
+        if a.operator in rehearse and a.state is not None:
+            pool = state.pools.setdefault(
+                a.operator, StartStatePool.for_env(env, a.operator, max_size=pool_size)
+            )
+            pool.add(a.state, [a.ground_op], approached=False, source="rehearse")
+
+
+def _train_failed(
+    cfg: LeagueConfig,
+    env: Any,
+    state: CurriculumState,
+    failures: list,
+    buffers: OperatorBuffers,
+    skill_envs: SkillEnvs,
+) -> list[str]:
+    """Train every learned, unfrozen skill that failed this round from its pooled failures."""
+    cur = cfg.curriculum
+    trained: list[str] = []
+    for op in sorted({f.operator for f in failures} - set(cur.scripted) - set(cur.frozen)):
+        pool = state.pools.setdefault(op, StartStatePool.for_env(env, op, max_size=cur.pool_size))
+        for f in (f for f in failures if f.operator == op):
+            pool.add(f.state, [f.ground_op], approached=False, source=f"round{state.round}")
+        learner = state.learners[op]
+        policy, primitive = train_skill(cfg, op, pool, learner, buffers, False, skill_envs)
+        state.env_steps += policy
+        state.steps["training_policy"] += policy
+        state.steps["training_primitive"] += primitive
+        trained.append(op)
+    return trained

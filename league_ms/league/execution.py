@@ -28,15 +28,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Literal
 
 import torch
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.plan_runner import PlanRunner
 from league_ms.envs.primitives import PRIMITIVE_MODES, Primitives
+from league_ms.envs.skill_env import SKILL_ACTION_BOUND, SkillEnvConfig
 from league_ms.envs.start_pool import _tree_map
-from league_ms.envs.transitions import APPROACH_HEIGHT
 from league_ms.league.skills import SkillPolicy
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundOperator
@@ -46,7 +48,7 @@ from league_ms.symbolic.structs import GroundOperator
 class ExecutionConfig:
     """How TRYSOLVETASK executes a plan (hyper-parameter H and the failure policy)."""
 
-    horizon: int = 60
+    horizon: int = 80
     """Skill horizon H: policy steps per plan step before the skill counts as failed."""
     on_failure: Literal["end", "retry"] = "end"
     """What follows a failed skill (see the module docstring)."""
@@ -135,18 +137,42 @@ def _plan(env: LeagueTaskEnv, i: int, cfg: ExecutionConfig) -> list[GroundOperat
     return plan_task(env.task(i), env.operators, search=cfg.search, heuristic=cfg.heuristic).plan
 
 
-def approach_settings(cfg: ExecutionConfig, operator: str) -> dict[str, Any]:
-    """The `SkillEnvConfig` primitive fields that `cfg` gives lifted operator `operator`."""
-    return {
-        "approach": "none" if operator in cfg.no_primitive else cfg.approach,
-        "approach_height": cfg.approach_height,
-    }
+@dataclass(frozen=True)
+class OperatorSpec:
+    """How the skill of one lifted operator runs, resolved once from a run's execution config
+    (`operator_spec`): the same in execution (Alg. 2) and in the SkillEnv that trains it."""
+
+    operator: str
+    horizon: int
+    """H: policy steps before the skill counts as failed."""
+    verify: Literal["full", "effects"]
+    primitive: Literal["none", "scripted", "motion"]
+    """Its transition primitive's mode ("none" where the config lists it in `no_primitive`)."""
+    approach_height: float
+    action_bound: tuple[float, ...] = SKILL_ACTION_BOUND
+
+    def skill_env_config(self, **training: Any) -> SkillEnvConfig:
+        """The SkillEnv that trains this skill; `training`: reward_mode, full_state, sampling."""
+        return SkillEnvConfig(
+            operator=self.operator,
+            horizon=self.horizon,
+            verify=self.verify,
+            approach=self.primitive,
+            approach_height=self.approach_height,
+            action_bound=self.action_bound,
+            **training,
+        )
+
+
+def operator_spec(cfg: ExecutionConfig, operator: str) -> OperatorSpec:
+    primitive = "none" if operator in cfg.no_primitive else cfg.approach
+    return OperatorSpec(operator, cfg.horizon, cfg.verify, primitive, cfg.approach_height)
 
 
 def make_primitives(cfg: ExecutionConfig, seed: int = 0) -> Primitives:
     """The transition primitives `cfg` runs, one per lifted operator, built on first use; the
-    same ones a SkillEnv of each operator runs at reset (`approach_settings`)."""
-    return Primitives(cfg.approach, cfg.approach_height, cfg.no_primitive, seed)
+    same ones a SkillEnv of each operator runs at reset (both read `operator_spec`)."""
+    return Primitives(partial(operator_spec, cfg), seed)
 
 
 def try_solve_task(
@@ -169,21 +195,8 @@ def try_solve_task(
     n = base.num_envs
     run_env = torch.ones(n, dtype=torch.bool) if mask is None else mask.cpu().bool()
     approaches = approaches or make_primitives(cfg)
-    missing = sorted({op.name for op in base.operators} - set(skills))
-
     # x_Psi = PARSE(x); plan = SEARCH(x_Psi, g, GROUND(O, Omega)), per env
-    plans: list[list[GroundOperator]] = [[] for _ in range(n)]
-    plan_errors: dict[int, str] = {}
-    for i in range(n):
-        if not bool(run_env[i]):
-            continue
-        try:
-            plans[i] = _plan(base, i, cfg)
-        except (PlanningFailure, PlanningTimeout) as e:
-            plan_errors[i] = str(e)
-    needed = sorted({op.name for p in plans for op in p} & set(missing))
-    if needed:
-        raise KeyError(f"no skill policy for operator(s) {needed} (have {sorted(skills)})")
+    plans, plan_errors = _plan_envs(base, run_env, cfg, skills)
 
     start_atoms = base.current_atoms().clone()
     start_states: dict[int, dict] = {}
@@ -241,6 +254,25 @@ def try_solve_task(
         policy_steps=int(runner.policy_steps.sum()),
         primitive_steps=int(runner.primitive_steps.sum()),
     )
+
+
+def _plan_envs(
+    env: LeagueTaskEnv, run_env: torch.Tensor, cfg: ExecutionConfig, skills: Mapping[str, Any]
+) -> tuple[list[list[GroundOperator]], dict[int, str]]:
+    """Each running env's plan (empty where none was found: the reason is in the dict)."""
+    plans: list[list[GroundOperator]] = [[] for _ in range(env.num_envs)]
+    plan_errors: dict[int, str] = {}
+    for i in range(env.num_envs):
+        if not bool(run_env[i]):
+            continue
+        try:
+            plans[i] = _plan(env, i, cfg)
+        except (PlanningFailure, PlanningTimeout) as e:
+            plan_errors[i] = str(e)
+    needed = sorted({op.name for p in plans for op in p} - set(skills))
+    if needed:
+        raise KeyError(f"no skill policy for operator(s) {needed} (have {sorted(skills)})")
+    return plans, plan_errors
 
 
 def _expected_holds(

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.motion.collision import CollisionChecker, CollisionConfig
 from league_ms.motion.ik import IKConfig, ik_seeds, solve_ik
 from league_ms.motion.planner import PlannerConfig, plan_joint_path, seed_ompl
@@ -27,7 +28,7 @@ from league_ms.motion.trajectory import TrajectoryConfig, time_parameterize
 class ApproachConfig:
     """Everything that shapes one approach: target, IK, collision views, planner, execution."""
 
-    height: float = 0.04
+    height: float = APPROACH_HEIGHT
     """Metres above the object/placement position (paper: 0.04 m)."""
     yaw_symmetry: int = 2
     """Gripper yaws tried: yaw + k * 2 pi / yaw_symmetry (2: a parallel gripper is symmetric)."""

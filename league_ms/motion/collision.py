@@ -45,8 +45,8 @@ class CollisionConfig:
     dense_resolution: float = 0.01
     """Max displacement (m) of any robot point between two states of the dense re-check."""
     broadphase: bool = True
-    """Prune pairs with a dynamic AABB tree (same answers, per-pair margins included; ~5x
-    faster than checking every pair in a scene with two cabinets, measured)."""
+    """Prune pairs with a dynamic AABB tree (same answers, per-pair margins included; much
+    faster than checking every pair in a scene with two cabinets)."""
 
 
 def _coal_geometry(shape: ObstacleShape) -> coal.CollisionGeometry:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.motion.robot_model import PandaModel
 
 _GRIPPER_DOWN = np.diag([1.0, -1.0, -1.0])
@@ -53,7 +54,7 @@ def object_yaw(object_pose: np.ndarray) -> float:
 
 
 def approach_pose(
-    object_pose: np.ndarray, yaw: float | None = None, height: float = 0.04
+    object_pose: np.ndarray, yaw: float | None = None, height: float = APPROACH_HEIGHT
 ) -> np.ndarray:
     """[4, 4] TCP pose `height` m above `object_pose`, gripper down, yaw aligned with the object.
 

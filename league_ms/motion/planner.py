@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
@@ -82,8 +83,8 @@ class PlannerConfig:
     restart_after: float = 0.0
     """Seconds after which an unfinished search starts over with a fresh tree, within
     `time_limit` (0: never). Restarts cut RRTConnect's heavy tail where one tree got stuck, but
-    lose the progress of the trees that were escaping a narrow passage: on StowHammer's Pick
-    after a Pull, 4 x 0.25 s restarts found fewer paths than one 1 s search (1 of 3 vs 2 of 3)."""
+    lose the progress of the trees that were escaping a narrow passage (StowHammer's Pick after a
+    Pull found fewer paths with restarts)."""
 
     def __post_init__(self) -> None:
         if self.planner in UNSUPPORTED_PLANNERS:
@@ -162,6 +163,33 @@ def _setup(
     return ss
 
 
+def _unsolved(
+    status: Any, timed_out: bool, cfg: PlannerConfig, env_idx: int, timings: MotionTimings
+) -> MotionResult:
+    if timed_out:
+        message = (
+            f"{cfg.planner} found no exact path within {cfg.time_limit:.3g} s "
+            f"(planner status {status.asString()})"
+        )
+        return MotionResult(MotionStatus.TIMEOUT, message, env_idx=env_idx, timings=timings)
+    message = f"{cfg.planner} failed with planner status {status.asString()}"
+    return MotionResult(MotionStatus.NO_PATH, message, env_idx=env_idx, timings=timings)
+
+
+def _simplified(
+    path: Any, si: Any, cfg: PlannerConfig, dof: int, timings: MotionTimings
+) -> np.ndarray:
+    """The solution path shortened (vertex reduction, rope shortcuts) as [K, dof] waypoints."""
+    t0 = time.perf_counter()
+    if cfg.simplify:
+        simplifier = og.PathSimplifier(si)
+        simplifier.reduceVertices(path, cfg.simplify_steps)
+        simplifier.ropeShortcutPath(path)
+        simplifier.reduceVertices(path, cfg.simplify_steps)
+    timings.simplify += time.perf_counter() - t0
+    return np.array([path.getState(i)[0:dof] for i in range(path.getStateCount())], dtype=float)
+
+
 def plan_joint_path(
     checker: CollisionChecker,
     start: np.ndarray,
@@ -204,31 +232,8 @@ def plan_joint_path(
             )
             if timed_out and deadline - time.perf_counter() > 0.01:
                 continue  # a restart: a fresh tree, the same attempt
-            if timed_out:
-                return MotionResult(
-                    MotionStatus.TIMEOUT,
-                    f"{cfg.planner} found no exact path within {cfg.time_limit:.3g} s "
-                    f"(planner status {status.asString()})",
-                    env_idx=checker.scene.env_idx,
-                    timings=timings,
-                )
-            return MotionResult(
-                MotionStatus.NO_PATH,
-                f"{cfg.planner} failed with planner status {status.asString()}",
-                env_idx=checker.scene.env_idx,
-                timings=timings,
-            )
-        path = ss.getSolutionPath()
-        t0 = time.perf_counter()
-        if cfg.simplify:
-            simplifier = og.PathSimplifier(si)
-            simplifier.reduceVertices(path, cfg.simplify_steps)
-            simplifier.ropeShortcutPath(path)
-            simplifier.reduceVertices(path, cfg.simplify_steps)
-        timings.simplify += time.perf_counter() - t0
-        waypoints = np.array(
-            [path.getState(i)[0:dof] for i in range(path.getStateCount())], dtype=float
-        )
+            return _unsolved(status, timed_out, cfg, checker.scene.env_idx, timings)
+        waypoints = _simplified(ss.getSolutionPath(), si, cfg, dof, timings)
         t0 = time.perf_counter()
         bad = checker.first_invalid_state(waypoints)
         timings.check += time.perf_counter() - t0

@@ -145,6 +145,39 @@ class _EnvRun:
     def moving(self) -> bool:
         return self.samples is not None and not self.done
 
+    def advance(self, targets: np.ndarray, current: np.ndarray) -> None:
+        """Write this env's next trajectory sample into `targets` (past the end: settle)."""
+        assert self.samples is not None
+        if not self.trace:
+            self.trace.append(current[self.env_idx].copy())
+        if self.cursor < len(self.samples):
+            targets[self.env_idx] = self.samples[self.cursor]
+            self.cursor += 1
+        else:
+            self.settle += 1
+
+    def observe(self, current: np.ndarray, tcp: np.ndarray, cfg: ApproachConfig) -> None:
+        """After a step: trace the joints; once the samples are out, done when settled."""
+        assert self.result is not None and self.samples is not None
+        self.trace.append(current[self.env_idx].copy())
+        if self.cursor < len(self.samples):
+            return
+        dp, da = pose_error(pose_to_matrix(tcp[self.env_idx]), self.result.target_pose)
+        close = dp < 0.2 * cfg.position_tolerance and da < 0.2 * cfg.angle_tolerance
+        if close or self.settle >= cfg.settle_steps:
+            self.done = True
+
+    def report(self, current: np.ndarray, tcp: np.ndarray, cfg: ApproachConfig) -> ExecutionReport:
+        res, i = self.result, self.env_idx
+        if res is None or not res.ok:
+            status = res.status if res is not None else MotionStatus.NO_PATH
+            trace = np.asarray(self.trace or [current[i]])
+            return ExecutionReport(i, status, False, np.nan, np.nan, 0, trace)
+        dp, da = pose_error(pose_to_matrix(tcp[i]), res.target_pose)
+        reached = dp <= cfg.position_tolerance and da <= cfg.angle_tolerance
+        steps = max(0, len(self.trace) - 1)
+        return ExecutionReport(i, res.status, reached, dp, da, steps, np.asarray(self.trace))
+
 
 def execute_approaches(
     env: Any,
@@ -189,17 +222,8 @@ def execute_approaches(
                     break
                 cf.wait(pending, return_when=cf.FIRST_COMPLETED)
                 continue
-            for r in runs:
-                if not r.moving:
-                    continue
-                assert r.samples is not None and r.result is not None
-                if not r.trace:
-                    r.trace.append(current[r.env_idx].copy())
-                if r.cursor < len(r.samples):
-                    targets[r.env_idx] = r.samples[r.cursor]
-                    r.cursor += 1
-                else:
-                    r.settle += 1
+            for r in (r for r in runs if r.moving):
+                r.advance(targets, current)
             arm = torch.as_tensor(targets, dtype=torch.float32, device=base.device)
             parts = [arm if k not in extra else extra[k].to(base.device) for k in new_ctrls]
             # A dict action names its control mode: ManiSkill then applies it as is, and task
@@ -209,36 +233,13 @@ def execute_approaches(
                 on_step()
             current = _arm_qpos(agent)
             tcp = agent.tcp.pose.raw_pose.detach().cpu().numpy()
-            for r in runs:
-                if not r.moving:
-                    continue
-                assert r.result is not None and r.samples is not None
-                r.trace.append(current[r.env_idx].copy())
-                if r.cursor < len(r.samples):
-                    continue
-                dp, da = pose_error(pose_to_matrix(tcp[r.env_idx]), r.result.target_pose)
-                close = dp < 0.2 * cfg.position_tolerance and da < 0.2 * cfg.angle_tolerance
-                if close or r.settle >= cfg.settle_steps:
-                    r.done = True
+            for r in (r for r in runs if r.moving):
+                r.observe(current, tcp, cfg)
     finally:
         agent.set_control_mode(prev_mode)
         resync_controller_targets(agent.controller)
     tcp = agent.tcp.pose.raw_pose.detach().cpu().numpy()
-    reports = []
-    for r in runs:
-        res = r.result
-        if res is None or not res.ok:
-            status = res.status if res is not None else MotionStatus.NO_PATH
-            trace = np.asarray(r.trace or [current[r.env_idx]])
-            reports.append(ExecutionReport(r.env_idx, status, False, np.nan, np.nan, 0, trace))
-            continue
-        dp, da = pose_error(pose_to_matrix(tcp[r.env_idx]), res.target_pose)
-        reached = dp <= cfg.position_tolerance and da <= cfg.angle_tolerance
-        steps = max(0, len(r.trace) - 1)
-        reports.append(
-            ExecutionReport(r.env_idx, res.status, reached, dp, da, steps, np.asarray(r.trace))
-        )
-    return reports
+    return [r.report(current, tcp, cfg) for r in runs]
 
 
 class ApproachPrimitive:

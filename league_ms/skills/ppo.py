@@ -13,7 +13,6 @@ the true next observations, are computed in two batched forward passes after the
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -30,15 +29,9 @@ from league_ms.skills.training import (
     TrainProgress,
     TrainResult,
     check_env,
-    config_dict,
-    load_loop_checkpoint,
     progress_bar,
-    restore_env,
-    save_loop_checkpoint,
 )
 from league_ms.skills.vec_env import BatchedEnv, scale_action
-
-CHECKPOINT_KIND = "ppo-train"
 
 
 @dataclass
@@ -315,15 +308,11 @@ def train_ppo(
     callback: ProgressCallback | None = None,
     progress: bool = True,
     agent: PPO | None = None,
-    checkpoint_path: str | os.PathLike[str] | None = None,
-    checkpoint_every: int = 0,
-    resume_from: str | os.PathLike[str] | None = None,
 ) -> TrainResult:
     """Collect `total_steps` transitions in rollouts of `num_steps` x num_envs and train PPO.
 
-    Reports (and the callback) come once per rollout. Checkpoints are written at rollout
-    boundaries every `checkpoint_every` steps and at the end; `resume_from` continues exactly
-    (pass the same `total_steps` as the interrupted call).
+    Reports (and the callback) come once per rollout. A run resumes from the caller's checkpoint
+    of `agent`, not from inside this loop.
     """
     cfg = cfg or PPOConfig()
     if agent is None:
@@ -332,24 +321,8 @@ def train_ppo(
     n, T, dev = env.num_envs, cfg.num_steps, agent.device
     episodes = EpisodeTracker(n, env.device)
     start_steps = agent.env_steps
-    obs: torch.Tensor | None = None
-    if resume_from is not None:
-        state = load_loop_checkpoint(resume_from, CHECKPOINT_KIND, dev, config_dict(cfg))
-        agent.load_state_dict(state["agent"])
-        episodes.load_state_dict(state["loop"]["episodes"])
-        start_steps = int(state["loop"]["start_steps"])
-        obs = restore_env(env, state, cfg.seed + agent.env_steps)
-        if obs is None:
-            episodes.reset_running()
-    if obs is None:
-        obs = env.reset(seed=cfg.seed + agent.env_steps)
+    obs = env.reset(seed=cfg.seed + agent.env_steps)
     target_steps = start_steps + total_steps
-
-    def checkpoint() -> None:
-        if checkpoint_path is not None:
-            loop = {"start_steps": start_steps, "obs": obs, "episodes": episodes.state_dict()}
-            payload = {"config": config_dict(cfg), "agent": agent.state_dict(), "loop": loop}
-            save_loop_checkpoint(checkpoint_path, CHECKPOINT_KIND, payload, env)
 
     buf_obs = torch.zeros(T, n, env.obs_dim, device=dev)
     buf_next = torch.zeros_like(buf_obs)
@@ -361,8 +334,7 @@ def train_ppo(
     t0, steps0, updates0 = time.perf_counter(), agent.env_steps, agent.num_updates
     curve: list[TrainProgress] = []
     stopped = False
-    next_ckpt = agent.env_steps + checkpoint_every if checkpoint_every > 0 else None
-    bar = progress_bar(target_steps - agent.env_steps, progress, "PPO")
+    bar = progress_bar(total_steps, progress, "PPO")
     while agent.env_steps < target_steps:
         if cfg.anneal_lr:
             frac = 1.0 - (agent.env_steps - start_steps) / max(total_steps, 1)
@@ -396,14 +368,10 @@ def train_ppo(
         report = _progress(agent, episodes, t0, steps0, updates0, metrics)
         curve.append(report)
         bar.set_postfix(ret=f"{report.return_mean:.2f}", succ=f"{report.success_rate:.2f}")
-        if next_ckpt is not None and agent.env_steps >= next_ckpt:
-            next_ckpt = agent.env_steps + checkpoint_every
-            checkpoint()
         if callback is not None and callback(report):
             stopped = True
             break
     bar.close()
-    checkpoint()
     final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, {})
     return TrainResult(final, curve, stopped, learner=agent)
 

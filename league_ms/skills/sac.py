@@ -19,7 +19,6 @@ step, before the critic's update is applied), as in several reference implementa
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -36,15 +35,9 @@ from league_ms.skills.training import (
     TrainProgress,
     TrainResult,
     check_env,
-    config_dict,
-    load_loop_checkpoint,
     progress_bar,
-    restore_env,
-    save_loop_checkpoint,
 )
 from league_ms.skills.vec_env import BatchedEnv, scale_action
-
-CHECKPOINT_KIND = "sac-train"
 
 
 @dataclass
@@ -278,18 +271,13 @@ def train_sac(
     agent: SAC | None = None,
     instance: int | torch.Tensor = 0,
     log_every: int = 1_000,
-    checkpoint_path: str | os.PathLike[str] | None = None,
-    checkpoint_every: int = 0,
-    resume_from: str | os.PathLike[str] | None = None,
 ) -> TrainResult:
     """Collect `total_steps` transitions (over all envs) from `env` and train SAC on them.
 
     `agent` and `buffer` carry over between calls (curriculum rounds); new ones are made when
     absent. `instance` tags the transitions with their ground instance (an int, or [N] per env;
-    `info["instance"]` from the env overrides it). With `checkpoint_path`, the learner, buffer,
-    loop state and (if it has one) the env state are saved atomically every `checkpoint_every`
-    steps and at the end; `resume_from` continues such a run exactly where it stopped, towards
-    the same target as the interrupted call (pass the same `total_steps`).
+    `info["instance"]` from the env overrides it). A run resumes from the caller's checkpoint
+    of `agent` and `buffer` (the curriculum's per-round one), not from inside this loop.
     """
     cfg = cfg or SACConfig()
     if agent is None:
@@ -299,45 +287,17 @@ def train_sac(
         buffer = ReplayBuffer(cfg.buffer_size, env.obs_dim, env.act_dim, env.device, seed=cfg.seed)
     n = env.num_envs
     episodes = EpisodeTracker(n, env.device)
-    start_steps, owed = agent.env_steps, 0.0
-    obs: torch.Tensor | None = None
-    if resume_from is not None:
-        state = load_loop_checkpoint(resume_from, CHECKPOINT_KIND, agent.device, config_dict(cfg))
-        agent.load_state_dict(state["agent"])
-        buffer.load_state_dict(state["buffer"])
-        episodes.load_state_dict(state["loop"]["episodes"])
-        start_steps, owed = int(state["loop"]["start_steps"]), float(state["loop"]["owed"])
-        obs = restore_env(env, state, cfg.seed + agent.env_steps)
-        if obs is None:
-            episodes.reset_running()
-    if obs is None:
-        obs = env.reset(seed=cfg.seed + agent.env_steps)
-    target_steps = start_steps + total_steps
-
-    def checkpoint() -> None:
-        if checkpoint_path is not None:
-            loop = {
-                "start_steps": start_steps,
-                "owed": owed,
-                "obs": obs,
-                "episodes": episodes.state_dict(),
-            }
-            payload = {
-                "config": config_dict(cfg),
-                "agent": agent.state_dict(),
-                "buffer": buffer.state_dict(),
-                "loop": loop,
-            }
-            save_loop_checkpoint(checkpoint_path, CHECKPOINT_KIND, payload, env)
+    owed = 0.0
+    obs = env.reset(seed=cfg.seed + agent.env_steps)
+    target_steps = agent.env_steps + total_steps
 
     t0, steps0, updates0 = time.perf_counter(), agent.env_steps, agent.num_updates
     sample_updates = 0.0
     curve: list[TrainProgress] = []
     losses: dict[str, torch.Tensor] = {}
     next_log = agent.env_steps + log_every
-    next_ckpt = agent.env_steps + checkpoint_every if checkpoint_every > 0 else None
     stopped = False
-    bar = progress_bar(target_steps - agent.env_steps, progress, "SAC")
+    bar = progress_bar(total_steps, progress, "SAC")
     while agent.env_steps < target_steps:
         # ALGO LOGIC: act (uniform random until learning_starts)
         if agent.env_steps < cfg.learning_starts:
@@ -345,19 +305,7 @@ def train_sac(
         else:
             action = agent.policy_action(obs)
         next_obs, reward, terminated, truncated, info = env.step(agent.to_env(action))
-        # store the true s_{t+1}: final_obs differs from next_obs where the env auto-reset;
-        # envs inside a transition primitive (info["active"] False) took no policy step
-        tag = torch.as_tensor(info.get("instance", instance), device=buffer.device).expand(n)
-        active = info.get("active")
-        if active is None:
-            buffer.add(obs, action, reward, info["final_obs"], terminated.float(), tag)
-            taken = n
-        else:
-            m = active.to(buffer.device)
-            buffer.add(
-                obs[m], action[m], reward[m], info["final_obs"][m], terminated[m].float(), tag[m]
-            )
-            taken = int(m.sum())
+        taken, active = _store(buffer, obs, action, reward, terminated, info, instance)
         done = terminated | truncated
         episodes.step(reward, done if active is None else done & active, info["success"])
         obs = next_obs
@@ -365,26 +313,10 @@ def train_sac(
         bar.update(taken)
 
         # ALGO LOGIC: gradient updates at the configured update-to-data ratio
-        # (counted on the learner's global step, so a resumed run keeps the same schedule).
-        # A warm-started learner (loaded skill, fresh buffer) acts by its policy at once but waits
-        # for `learning_starts` transitions: updates on a buffer of a few rows overfit the critic
-        # and can undo the loaded policy (a shipped Pick fell from 1.0 to 0.76 success in a run
-        # without this wait; with it, Pick stayed at 0.92-1.00 while being retrained).
-        if (
-            agent.env_steps >= cfg.learning_starts
-            and len(buffer) >= min(cfg.learning_starts, buffer.capacity)
-            and (agent.env_steps // n) % cfg.train_freq == 0
-        ):
+        if _learning(agent, buffer, cfg, n):
             owed += cfg.updates_per_step * taken * cfg.train_freq
-            whole = int(owed)
-            owed -= whole
-            bursts, size = whole, cfg.batch_size
-            if cfg.max_updates_per_step and whole > cfg.max_updates_per_step:
-                bursts = cfg.max_updates_per_step
-                size = cfg.batch_size * whole // bursts
-            for _ in range(bursts):
-                losses = agent.update(buffer.sample(size, agent.device))
-            sample_updates += bursts * size / cfg.batch_size
+            owed, losses, done_updates = _update(agent, buffer, cfg, owed, losses)
+            sample_updates += done_updates
 
         if agent.env_steps >= next_log or agent.env_steps >= target_steps:
             next_log = agent.env_steps + log_every
@@ -394,14 +326,61 @@ def train_sac(
             if callback is not None and callback(report):
                 stopped = True
                 break
-        if next_ckpt is not None and agent.env_steps >= next_ckpt:
-            next_ckpt = agent.env_steps + checkpoint_every
-            checkpoint()
     bar.close()
-    checkpoint()
     final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, losses)
     utd = sample_updates / max(agent.env_steps - steps0, 1)
     return TrainResult(final, curve, stopped, learner=agent, buffer=buffer, utd=utd)
+
+
+def _store(
+    buffer: ReplayBuffer,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    reward: torch.Tensor,
+    terminated: torch.Tensor,
+    info: dict,
+    instance: int | torch.Tensor,
+) -> tuple[int, torch.Tensor | None]:
+    """Add the step's transitions; (policy steps taken, the envs that took one or None: all).
+
+    The true s_{t+1} is `final_obs` (it differs from next_obs where the env auto-reset); envs
+    inside a transition primitive (info["active"] False) took no policy step."""
+    n = obs.shape[0]
+    tag = torch.as_tensor(info.get("instance", instance), device=buffer.device).expand(n)
+    active = info.get("active")
+    if active is None:
+        buffer.add(obs, action, reward, info["final_obs"], terminated.float(), tag)
+        return n, None
+    m = active.to(buffer.device)
+    buffer.add(obs[m], action[m], reward[m], info["final_obs"][m], terminated[m].float(), tag[m])
+    return int(m.sum()), active
+
+
+def _learning(agent: SAC, buffer: ReplayBuffer, cfg: SACConfig, n: int) -> bool:
+    """Updates start at `learning_starts` on the learner's global step (a resumed run keeps its
+    schedule) and once the buffer holds that many rows: a warm-started learner (loaded skill,
+    fresh buffer) acts by its policy at once, and updates on a few rows would overfit the
+    critic and undo the loaded policy."""
+    return (
+        agent.env_steps >= cfg.learning_starts
+        and len(buffer) >= min(cfg.learning_starts, buffer.capacity)
+        and (agent.env_steps // n) % cfg.train_freq == 0
+    )
+
+
+def _update(
+    agent: SAC, buffer: ReplayBuffer, cfg: SACConfig, owed: float, losses: dict
+) -> tuple[float, dict, float]:
+    """The whole updates `owed`; past `max_updates_per_step`, that many on larger minibatches.
+    Returns what stays owed, the last losses and the updates done in `batch_size` units."""
+    whole = int(owed)
+    bursts, size = whole, cfg.batch_size
+    if cfg.max_updates_per_step and whole > cfg.max_updates_per_step:
+        bursts = cfg.max_updates_per_step
+        size = cfg.batch_size * whole // bursts
+    for _ in range(bursts):
+        losses = agent.update(buffer.sample(size, agent.device))
+    return owed - whole, losses, bursts * size / cfg.batch_size
 
 
 def _progress(

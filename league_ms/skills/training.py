@@ -8,16 +8,13 @@ of the episodes finished since the last report), so a GPU run with thousands of 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import torch
 
-from league_ms.skills.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from league_ms.skills.vec_env import BatchedEnv, StatefulEnv
+from league_ms.skills.vec_env import BatchedEnv
 
 
 class TrainingError(RuntimeError):
@@ -88,9 +85,6 @@ class EpisodeTracker:
         self.total += done.sum()
         self.running *= 1.0 - d
 
-    def reset_running(self) -> None:
-        self.running.zero_()
-
     def report(self) -> tuple[int, float, float]:
         """(episodes so far, mean return, success rate) since the last report; one host sync."""
         count, ret, succ, total = (
@@ -102,21 +96,6 @@ class EpisodeTracker:
             t.zero_()
         return int(total), *self._last
 
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            "running": self.running.clone(),
-            "ret_sum": self.ret_sum.clone(),
-            "success_sum": self.success_sum.clone(),
-            "count": self.count.clone(),
-            "total": self.total.clone(),
-            "last": list(self._last),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        for key in ("running", "ret_sum", "success_sum", "count", "total"):
-            getattr(self, key).copy_(state[key])
-        self._last = (float(state["last"][0]), float(state["last"][1]))
-
 
 def check_env(env: BatchedEnv, obs_dim: int, act_dim: int, who: str) -> None:
     if env.obs_dim != obs_dim or env.act_dim != act_dim:
@@ -124,41 +103,6 @@ def check_env(env: BatchedEnv, obs_dim: int, act_dim: int, who: str) -> None:
             f"{who}: env has obs_dim={env.obs_dim}, act_dim={env.act_dim}; learner expects "
             f"obs_dim={obs_dim}, act_dim={act_dim}"
         )
-
-
-def save_loop_checkpoint(
-    path: str | os.PathLike[str], kind: str, payload: dict[str, Any], env: BatchedEnv
-) -> Path:
-    """Learner state + loop state (+ the env's state when it has one) in one atomic file."""
-    if isinstance(env, StatefulEnv):
-        payload = {**payload, "env": env.state_dict()}
-    return save_checkpoint(path, payload, kind)
-
-
-def load_loop_checkpoint(
-    path: str | os.PathLike[str], kind: str, device: torch.device, config: dict[str, Any]
-) -> dict[str, Any]:
-    """Load a loop checkpoint and refuse one written with a different algorithm config."""
-    state = load_checkpoint(path, kind=kind, map_location=device)
-    saved = state.get("config", {})
-    diff = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
-    if diff:
-        detail = ", ".join(f"{k}: saved {saved.get(k)!r} vs now {config.get(k)!r}" for k in diff)
-        raise CheckpointError(path, f"was written with a different config ({detail})")
-    return state
-
-
-def restore_env(env: BatchedEnv, state: dict[str, Any], seed: int) -> torch.Tensor | None:
-    """Put the env back where the checkpoint left it; None when it has to be reset instead.
-
-    Envs without `state_dict` (worker processes, simulators) restart their episodes from a
-    reset seeded by the step count, so the resumed run is reproducible but not bit-identical.
-    """
-    if "env" in state and isinstance(env, StatefulEnv):
-        env.load_state_dict(state["env"])
-        return state["loop"]["obs"].to(env.device)
-    env.reset(seed=seed)
-    return None
 
 
 def config_dict(cfg: Any) -> dict[str, Any]:

@@ -353,6 +353,22 @@ def _sweep_spec(sweep_dir: Path) -> SweepSpec | None:
     return load_sweep(f) if f.is_file() else None
 
 
+def _progress_figures(
+    runs: list[RunInfo], transfer_labels: set[str], out_dir: Path
+) -> list[tuple[str, Path]]:
+    """(task, plot) of every method's progress curves per task (transfer runs have their own)."""
+    figures = []
+    for task in sorted({r.task for r in runs}):
+        groups: dict[str, list[RunInfo]] = defaultdict(list)
+        for r in runs:
+            if r.task == task and r.label not in transfer_labels:
+                groups[r.label].append(r)
+        if groups:
+            path = out_dir / f"fig4_{_snake(task)}.png"
+            figures.append((task, plot_curves(groups, path, f"{task}: all methods")))
+    return figures
+
+
 def build_report(
     sweep_dir: str | Path,
     out: str | Path | None = None,
@@ -397,14 +413,7 @@ def build_report(
     md += [*inv_lines, ""]
 
     md += ["## Task progress vs env steps (Fig. 4 style)", ""]
-    for task in sorted({r.task for r in runs}):
-        groups: dict[str, list[RunInfo]] = defaultdict(list)
-        for r in runs:
-            if r.task == task and r.label not in transfer_labels:
-                groups[r.label].append(r)
-        if not groups:
-            continue
-        fig = plot_curves(groups, out_dir / f"fig4_{_snake(task)}.png", f"{task}: all methods")
+    for task, fig in _progress_figures(runs, transfer_labels, out_dir):
         figures.append(fig)
         md += [f"![{task}]({fig.name})", ""]
 

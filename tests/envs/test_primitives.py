@@ -9,12 +9,13 @@ import math
 import pytest
 import torch
 
+from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs.factory import make_task_env
 from league_ms.envs.geometry import wrap_angle, yaw_of
 from league_ms.envs.motion_primitive import MotionPrimitive
 from league_ms.envs.primitives import ScriptedPrimitive, make_primitive
 from league_ms.envs.start_pool import CollectConfig, StartStatePool, collect_start_states
-from league_ms.envs.transitions import APPROACH_HEIGHT, TransitionSpec, transition
+from league_ms.envs.transitions import TransitionSpec, transition
 
 STATES = 2
 """Start states per operator (different seeds, so different scenes and bindings)."""

@@ -81,7 +81,8 @@ def test_resume_applies_only_resume_safe_keys(tmp_path):
     same.write_text(f"sac:\n  gamma: {league.sac.gamma}\ncurriculum:\n  max_rounds: 7\n")
     changes = _resume_changes(TrainConfig(resume="R", config=str(same)), league, "R")
     assert changes == {"curriculum.max_rounds": 7}
-    with pytest.raises(ConfigError, match=r"--set sac.gamma: not safe .*sac.gamma=0.99"):
+    made = rf"--set sac.gamma: not safe .*made with sac.gamma={league.sac.gamma}\)"
+    with pytest.raises(ConfigError, match=made):
         _resume_changes(TrainConfig(resume="R", set=("sac.gamma=0.5",)), league, "R")
     with pytest.raises(ConfigError, match=r"the run's task is 'StackAtTarget-v0', not 'PegIn"):
         _resume_changes(TrainConfig(task="peg_in_hole", resume="R"), league, "R")

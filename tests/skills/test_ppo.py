@@ -95,24 +95,17 @@ def test_checkpoint_round_trip_restores_actions(tmp_path: Path) -> None:
     assert agent.num_updates == clone.num_updates > 0
 
 
-def test_resumed_training_matches_an_uninterrupted_run(tmp_path: Path) -> None:
-    steps = 8 * 30 * 4
+def test_training_resumed_from_a_saved_agent_matches_an_uninterrupted_run(tmp_path: Path) -> None:
+    steps = 8 * 30 * 2
     whole = PPO(4, 2, FAST)
-    train_ppo(_env(8), FAST, steps, agent=whole, progress=False)
-    ckpt = tmp_path / "ppo-run.ckpt"
+    for _ in range(2):
+        train_ppo(_env(8), FAST, steps, agent=whole, progress=False)
     first = PPO(4, 2, FAST)
-    train_ppo(
-        _env(8),
-        FAST,
-        steps,
-        agent=first,
-        progress=False,
-        checkpoint_path=ckpt,
-        callback=lambda p: p.env_steps >= steps // 2,
-    )
-    assert first.env_steps == steps // 2
+    train_ppo(_env(8), FAST, steps, agent=first, progress=False)
+    save_checkpoint(tmp_path / "ppo.ckpt", {"agent": first.state_dict()}, "round")
     resumed = PPO(4, 2, FAST)
-    train_ppo(_env(8, seed=9), FAST, steps, agent=resumed, progress=False, resume_from=ckpt)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "ppo.ckpt", kind="round")["agent"])
+    train_ppo(_env(8), FAST, steps, agent=resumed, progress=False)
     assert (resumed.env_steps, resumed.num_updates) == (whole.env_steps, whole.num_updates)
     for a, b in zip(whole.nets.parameters(), resumed.nets.parameters(), strict=True):
         assert torch.equal(a, b)
