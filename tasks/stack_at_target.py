@@ -38,7 +38,6 @@ from league_ms.envs.base import (
     LeagueTaskEnv,
     StepState,
     TaskEnvConfig,
-    classifier,
     operator_reward,
 )
 from league_ms.envs.building import build_box_actor, build_marker
@@ -52,6 +51,7 @@ from league_ms.envs.scripted import (
     TopDownPick,
     WaypointSkill,
 )
+from league_ms.envs.stacking import StackingClassifiers
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "stack_at_target"
@@ -84,7 +84,7 @@ class StackAtTargetConfig(TaskEnvConfig):
 
 
 @register_env("StackAtTarget-v0", max_episode_steps=400)
-class StackAtTargetEnv(LeagueTaskEnv):
+class StackAtTargetEnv(StackingClassifiers, LeagueTaskEnv):
     """Two cubes, a target region and a table; see the module docstring."""
 
     PDDL_DIR = PDDL_DIR
@@ -265,21 +265,7 @@ class StackAtTargetEnv(LeagueTaskEnv):
     # ----------------------------------------------------------------------------------------
     # Predicates
 
-    @classifier("HandEmpty")
-    def classify_hand_empty(self, s: StepState) -> torch.Tensor:
-        return ~s.grasped.any(-1)
-
-    @classifier("Holding")
-    def classify_holding(self, s: StepState, c: torch.Tensor) -> torch.Tensor:
-        return s.take(s.grasped, c)
-
-    @classifier("On")
-    def classify_on(self, s: StepState, c: torch.Tensor, sup: torch.Tensor) -> torch.Tensor:
-        return s.extra["on"][s.env_arange, c, sup]
-
-    @classifier("Clear")
-    def classify_clear(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
-        return s.take(s.extra["clear"], sup)
+    # HandEmpty, Holding, On, Clear: StackingClassifiers (league_ms.envs.stacking)
 
     # ----------------------------------------------------------------------------------------
     # Scripted skills and operator rewards

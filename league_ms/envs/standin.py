@@ -26,13 +26,13 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.geometry import nearest_symmetric_yaw, yaw_of, yaw_quat
+from league_ms.envs.stacking import StackingClassifiers
 from league_ms.envs.symbolic_env import (
     FeatureLayout,
     StepState,
     SymbolicTaskMixin,
     TaskEnvConfig,
     _select_rows,
-    classifier,
     operator_reward,
 )
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
@@ -45,7 +45,7 @@ def _pddl_dir() -> Path:
     return Path(str(resources.files("tasks") / "pddl" / "stack_at_target"))
 
 
-class StandInStackEnv(SymbolicTaskMixin):
+class StandInStackEnv(StackingClassifiers, SymbolicTaskMixin):
     """StackAtTarget's symbols over pure-torch physics (see the module docstring)."""
 
     PDDL_DIR = _pddl_dir()
@@ -267,21 +267,7 @@ class StandInStackEnv(SymbolicTaskMixin):
         return p + torch.stack([torch.zeros_like(up), torch.zeros_like(up), up], -1)
 
     # ------------------------------------------------------------------------------ symbols
-    @classifier("HandEmpty")
-    def classify_hand_empty(self, s: StepState) -> torch.Tensor:
-        return ~s.grasped.any(-1)
-
-    @classifier("Holding")
-    def classify_holding(self, s: StepState, c: torch.Tensor) -> torch.Tensor:
-        return s.take(s.grasped, c)
-
-    @classifier("On")
-    def classify_on(self, s: StepState, c: torch.Tensor, sup: torch.Tensor) -> torch.Tensor:
-        return s.extra["on"][s.env_arange, c, sup]
-
-    @classifier("Clear")
-    def classify_clear(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:
-        return s.take(s.extra["clear"], sup)
+    # HandEmpty, Holding, On, Clear: StackingClassifiers (league_ms.envs.stacking)
 
     @operator_reward("Pick")
     def reward_pick(self, s: StepState, c: torch.Tensor, sup: torch.Tensor) -> torch.Tensor:

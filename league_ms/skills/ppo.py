@@ -30,6 +30,7 @@ from league_ms.skills.training import (
     TrainResult,
     check_env,
     progress_bar,
+    progress_report,
 )
 from league_ms.skills.vec_env import BatchedEnv, scale_action
 
@@ -365,36 +366,14 @@ def train_ppo(
             Rollout(buf_obs, buf_act, buf_logp, buf_rew, buf_next, buf_term, buf_done)
         )
 
-        report = _progress(agent, episodes, t0, steps0, updates0, metrics)
+        report = progress_report("ppo", agent, episodes, t0, steps0, updates0, metrics)
         curve.append(report)
         bar.set_postfix(ret=f"{report.return_mean:.2f}", succ=f"{report.success_rate:.2f}")
         if callback is not None and callback(report):
             stopped = True
             break
     bar.close()
-    final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, {})
+    if not curve:
+        curve.append(progress_report("ppo", agent, episodes, t0, steps0, updates0, {}))
+    final = curve[-1]
     return TrainResult(final, curve, stopped, learner=agent)
-
-
-def _progress(
-    agent: PPO,
-    episodes: EpisodeTracker,
-    t0: float,
-    steps0: int,
-    updates0: int,
-    metrics: dict[str, torch.Tensor],
-) -> TrainProgress:
-    count, ret, succ = episodes.report()
-    dt = max(time.perf_counter() - t0, 1e-9)
-    return TrainProgress(
-        algorithm="ppo",
-        env_steps=agent.env_steps,
-        updates=agent.num_updates,
-        episodes=count,
-        return_mean=ret,
-        success_rate=succ,
-        elapsed_s=dt,
-        env_steps_per_s=(agent.env_steps - steps0) / dt,
-        updates_per_s=(agent.num_updates - updates0) / dt,
-        losses={k: float(v) for k, v in metrics.items()},
-    )

@@ -36,6 +36,7 @@ from league_ms.skills.training import (
     TrainResult,
     check_env,
     progress_bar,
+    progress_report,
 )
 from league_ms.skills.vec_env import BatchedEnv, scale_action
 
@@ -320,14 +321,16 @@ def train_sac(
 
         if agent.env_steps >= next_log or agent.env_steps >= target_steps:
             next_log = agent.env_steps + log_every
-            report = _progress(agent, episodes, t0, steps0, updates0, losses)
+            report = progress_report("sac", agent, episodes, t0, steps0, updates0, losses)
             curve.append(report)
             bar.set_postfix(ret=f"{report.return_mean:.2f}", succ=f"{report.success_rate:.2f}")
             if callback is not None and callback(report):
                 stopped = True
                 break
     bar.close()
-    final = curve[-1] if curve else _progress(agent, episodes, t0, steps0, updates0, losses)
+    if not curve:
+        curve.append(progress_report("sac", agent, episodes, t0, steps0, updates0, losses))
+    final = curve[-1]
     utd = sample_updates / max(agent.env_steps - steps0, 1)
     return TrainResult(final, curve, stopped, learner=agent, buffer=buffer, utd=utd)
 
@@ -381,27 +384,3 @@ def _update(
     for _ in range(bursts):
         losses = agent.update(buffer.sample(size, agent.device))
     return owed - whole, losses, bursts * size / cfg.batch_size
-
-
-def _progress(
-    agent: SAC,
-    episodes: EpisodeTracker,
-    t0: float,
-    steps0: int,
-    updates0: int,
-    losses: dict[str, torch.Tensor],
-) -> TrainProgress:
-    count, ret, succ = episodes.report()
-    dt = max(time.perf_counter() - t0, 1e-9)
-    return TrainProgress(
-        algorithm="sac",
-        env_steps=agent.env_steps,
-        updates=agent.num_updates,
-        episodes=count,
-        return_mean=ret,
-        success_rate=succ,
-        elapsed_s=dt,
-        env_steps_per_s=(agent.env_steps - steps0) / dt,
-        updates_per_s=(agent.num_updates - updates0) / dt,
-        losses={k: float(v) for k, v in losses.items()},
-    )

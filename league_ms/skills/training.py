@@ -8,6 +8,7 @@ of the episodes finished since the last report), so a GPU run with thousands of 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -95,6 +96,33 @@ class EpisodeTracker:
         for t in (self.count, self.ret_sum, self.success_sum):
             t.zero_()
         return int(total), *self._last
+
+
+def progress_report(
+    algorithm: str,
+    agent: Any,
+    episodes: EpisodeTracker,
+    t0: float,
+    steps0: int,
+    updates0: int,
+    losses: dict[str, torch.Tensor],
+) -> TrainProgress:
+    """A report of `agent`'s learning since `t0` (when it had `steps0` steps, `updates0`
+    updates) and of the episodes finished since the last report."""
+    count, ret, succ = episodes.report()
+    dt = max(time.perf_counter() - t0, 1e-9)
+    return TrainProgress(
+        algorithm=algorithm,
+        env_steps=agent.env_steps,
+        updates=agent.num_updates,
+        episodes=count,
+        return_mean=ret,
+        success_rate=succ,
+        elapsed_s=dt,
+        env_steps_per_s=(agent.env_steps - steps0) / dt,
+        updates_per_s=(agent.num_updates - updates0) / dt,
+        losses={k: float(v) for k, v in losses.items()},
+    )
 
 
 def check_env(env: BatchedEnv, obs_dim: int, act_dim: int, who: str) -> None:
