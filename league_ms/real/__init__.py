@@ -5,10 +5,13 @@ execute its joint trajectory open-loop on the robot.
     re-parse) -> plan -> `SimSkillRunner` (one ground operator in sim, trajectory recorded)
     -> `check_trajectory` (joint / velocity / workspace limits) -> `RobotInterface.execute`
 
-Modules: `trajectory` (JointTrajectory, limits, JSON/CSV), `recording` (record a sim env's
-joints), `robot` (RobotInterface, SimRobot, RecordingRobot, FrankaRobot), `bindings` (which sim
-entity a perceived object is), `sync`, `sim_camera` (tagged renders of a sim env: `--source
-sim`), `skill_run`, `annotate`, `loop` (RealLoop) and `cli` (`league-ms real`).
+Modules: `trajectory` (JointTrajectory, JSON/CSV, LimitViolation), `limits` (TrajectoryLimits,
+`check_trajectory`), `recording` (record a sim env's joints), `robot` (RobotInterface,
+RobotState), `streaming` (what a robot checks before it streams: ROBOT_LIMITS), the robots
+`sim_robot` (SimRobot), `dry_run` (RecordingRobot) and `franka` (FrankaRobot), `bindings`
+(which sim entity a perceived object is), `sync` and its `fixups`, `sim_camera` (tagged renders
+of a sim env: `--source sim`), `skill_run`, `annotate`, `loop` (RealLoop) and `cli`
+(`league-ms real`).
 
 Import names from their modules (`from league_ms.real.trajectory import JointTrajectory`): the
 package imports nothing, so loading a trajectory file or the CLI's config class does not start

@@ -92,9 +92,11 @@ class RealSession:
         from league_ms.perception import Perceiver, load_perception_config
         from league_ms.perception.sources import ImageFolderSource, RealSenseSource
         from league_ms.real.bindings import required_objects, resolve_bindings
+        from league_ms.real.dry_run import RecordingRobot
+        from league_ms.real.franka import FrankaConfig, FrankaRobot
         from league_ms.real.loop import RealLoopConfig
-        from league_ms.real.robot import FrankaConfig, FrankaRobot, RecordingRobot, SimRobot
         from league_ms.real.sim_camera import SimTagSource
+        from league_ms.real.sim_robot import SimRobot
 
         self.cfg = cfg
         self._closers: list[Any] = []

@@ -36,10 +36,10 @@ from league_ms.perception.sources import FrameSource
 from league_ms.real.annotate import write_annotated
 from league_ms.real.bindings import SyncBindings
 from league_ms.real.errors import RealError
+from league_ms.real.limits import TrajectoryLimits, require_within_limits
 from league_ms.real.robot import ExecutionReport, RobotInterface
 from league_ms.real.skill_run import SimSkillRunner, SkillRun
 from league_ms.real.sync import SyncConfig, SyncReport, sync
-from league_ms.real.trajectory import TrajectoryLimits, require_within_limits
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundAtom, GroundOperator
 
@@ -68,9 +68,8 @@ class RealLoopConfig:
     limits: TrajectoryLimits = field(default_factory=TrajectoryLimits)
     time_scale: float = 2.0
     """Execute trajectories this many times slower than simulated. The 5-DoF skills move the
-    simulated arm at up to ~1.3x the Panda's joint velocity limits (joint 4 measured at 2.9
-    rad/s against 2.175), so at 1x the limit check refuses them; 2x keeps every joint inside
-    and halves the tracking lag."""
+    simulated arm faster than the Panda's joint velocity limits allow, so at 1x the limit check
+    refuses them; 2x keeps every joint inside and halves the tracking lag."""
     start_tolerance: float = 0.05
     """Largest distance (rad, any joint) between a trajectory's start and the robot's joints."""
     out_dir: Path | None = None

@@ -5,6 +5,8 @@ directly and even switch its control mode; so, like `league_ms.league.video.reco
 recorder hooks the one place every step passes through, the unwrapped env's `step`. What it
 records is the *measured* arm configuration after each step (the motion the PD-controlled arm
 really performed, which is what the robot must reproduce) and the gripper's commanded target.
+The readers it records with, and `gripper_action` (the inverse of `gripper_command_width`),
+serve the sync and `SimRobot` too.
 """
 
 from __future__ import annotations
@@ -46,6 +48,13 @@ def gripper_command_width(env: Any, env_idx: int = 0) -> float:
     if target is None:
         return float(finger_qpos(env, env_idx).sum())
     return 2.0 * float(target[env_idx, 0])
+
+
+def gripper_action(env: Any, width: float) -> float:
+    """The normalised gripper action channel ([-1, 1]) that commands a finger distance (m)."""
+    ctrl = env.unwrapped.agent.controller.controllers["gripper"]
+    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
+    return float(np.clip(2.0 * (width / 2.0 - low) / (high - low) - 1.0, -1.0, 1.0))
 
 
 @dataclass

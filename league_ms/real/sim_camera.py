@@ -7,9 +7,8 @@ configured tag is placed at its mount on the entity it is bound to (drawer tags 
 current joint position), and the scene is rendered from the perception config's camera. The
 images then go through exactly the pipeline a real camera's images take.
 
-Rendering is the expensive part on a CPU (about 1 s for 1280x720 at 2x supersampling), and a
-static scene renders to the same image, so a frame is re-rendered only when a mirrored pose
-changed since the last one.
+Rendering is the expensive part on a CPU, and a static scene renders to the same image, so a
+frame is re-rendered only when a mirrored pose changed since the last one.
 
 Not mirrored: the robot arm (it cannot occlude tags here, unlike on the real table) and
 non-box collision shapes.

@@ -18,16 +18,17 @@ Before each skill the real loop makes the simulator look like the world (paper S
    estimate. A large residual means the estimate was physically impossible (floating,
    interpenetrating); with `strict` the sync raises `SyncResidualError` instead of planning on it.
 
-Non-perceived task objects stay as they are, except where a fix-up keeps them consistent with
-the synced scene (StackAtTarget's parking spot must not land under a perceived cube).
+Non-perceived task objects stay as they are, except where a fix-up (`league_ms.real.fixups`)
+keeps them consistent with the synced scene (StackAtTarget's parking spot must not land under a
+perceived cube).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -42,8 +43,10 @@ from league_ms.perception.geometry import (
     pose_from_pq,
     pq_from_pose,
 )
-from league_ms.real.bindings import BindingKind, SyncBindings
+from league_ms.real.bindings import BindingKind, ObjectBinding, SyncBindings
 from league_ms.real.errors import MissingTaskObjectError, SyncError, SyncResidualError
+from league_ms.real.fixups import Fixup, default_fixups
+from league_ms.real.recording import gripper_action
 from league_ms.real.robot import RobotState
 from league_ms.real.trajectory import PANDA_JOINTS
 from league_ms.symbolic.structs import GroundAtom
@@ -154,10 +157,6 @@ class SyncReport:
         return lines + [f"note: {n}" for n in self.notes]
 
 
-Fixup = Callable[[Any, dict, int, Mapping[str, F64]], list[str]]
-"""(env, state dict being written, env_idx, perceived world poses) -> notes; edits the state."""
-
-
 def matrix_of(raw_pose: Any) -> F64:
     """4x4 of a [7] (p, wxyz) pose tensor/array."""
     v = raw_pose.detach().cpu().numpy() if hasattr(raw_pose, "detach") else np.asarray(raw_pose)
@@ -201,13 +200,6 @@ def _write_robot(env: Any, state: dict, robot: RobotState, env_idx: int) -> None
         row[13 + names.index(name)] = finger
     row[7:13] = 0.0
     row[13 + dof :] = 0.0
-
-
-def _gripper_action(env: Any, width: float) -> float:
-    """Normalised 5-DoF gripper channel for a finger-distance command."""
-    ctrl = env.unwrapped.agent.controller.controllers["gripper"]
-    low, high = float(ctrl.config.lower), float(ctrl.config.upper)
-    return float(np.clip(2.0 * (width / 2.0 - low) / (high - low) - 1.0, -1.0, 1.0))
 
 
 def _settle(env: Any, steps: int, gripper: float | None, env_idx: int) -> None:
@@ -268,6 +260,15 @@ def enclosing_drawer(
     return None
 
 
+class _Stowed(NamedTuple):
+    """An unseen object kept inside a closed drawer, and where it sits in the drawer."""
+
+    drawer: ObjectBinding
+    link: Any
+    """The drawer's link, whose re-synced pose carries the object along."""
+    T_link_obj: F64
+
+
 def sync(
     env: Any,
     estimate: SceneEstimate,
@@ -280,25 +281,71 @@ def sync(
     """Write `estimate` (and `robot`'s joints) into env `env_idx`, settle, re-parse; see module."""
     cfg = config or SyncConfig()
     base = env.unwrapped
-    hidden: dict[str, tuple[Any, Any, F64]] = {}  # name -> (drawer binding, link, T_link_obj)
-    if cfg.keep_enclosed:
-        for b in bindings.objects:
-            if b.kind is not BindingKind.ACTOR or b.name not in estimate.missing:
-                continue
-            found = enclosing_drawer(base, bindings, b.entity, env_idx, cfg.enclosure_margin)
-            if found is not None and found[0].name in estimate.drawers:
-                T_link = matrix_of(found[1].pose.raw_pose[env_idx])
-                T_obj = matrix_of(base.scene.actors[b.entity].pose.raw_pose[env_idx])
-                hidden[b.name] = (*found, np.linalg.inv(T_link) @ T_obj)
+    # 1. every task object estimated, or stowed out of sight in a closed drawer
+    stowed = _stowed_objects(base, estimate, bindings, cfg, env_idx)
+    _require_estimates(estimate, bindings, stowed)
+    # 2. estimates, robot joints and fix-ups into a copy of the state
+    state = copy.deepcopy(base.get_state_dict())
+    written = _write_estimate(base, state, estimate, bindings, stowed, cfg.drop_height, env_idx)
+    if robot is not None:
+        _write_robot(base, state, robot, env_idx)
+    notes = _fixup_notes(base, state, estimate, written, fixups, env_idx)
+    # 3. restore it, stowed objects follow their drawers, settle holding arm and gripper
+    base.set_state_dict(state)
+    _carry_stowed(base, bindings, stowed, env_idx)
+    resync_controller_targets(base.agent.controller)
+    gripper = None if robot is None else gripper_action(base, robot.gripper_command)
+    _settle(base, cfg.settle_steps, gripper, env_idx)
+    # 4. residuals and the re-parsed symbolic state
+    report = _settled_report(base, estimate, bindings, written, stowed, robot, notes, cfg, env_idx)
+    if report.exceeded and cfg.strict:
+        raise SyncResidualError("sync refused: " + "; ".join(report.exceeded), report)
+    return report
+
+
+def _stowed_objects(
+    base: Any, estimate: SceneEstimate, bindings: SyncBindings, cfg: SyncConfig, env_idx: int
+) -> dict[str, _Stowed]:
+    """Step 1: the unseen objects the sim has stowed in a closed drawer that was seen."""
+    stowed: dict[str, _Stowed] = {}
+    if not cfg.keep_enclosed:
+        return stowed
+    for b in bindings.objects:
+        if b.kind is not BindingKind.ACTOR or b.name not in estimate.missing:
+            continue
+        found = enclosing_drawer(base, bindings, b.entity, env_idx, cfg.enclosure_margin)
+        if found is not None and found[0].name in estimate.drawers:
+            T_link = matrix_of(found[1].pose.raw_pose[env_idx])
+            T_obj = matrix_of(base.scene.actors[b.entity].pose.raw_pose[env_idx])
+            stowed[b.name] = _Stowed(*found, np.linalg.inv(T_link) @ T_obj)
+    return stowed
+
+
+def _require_estimates(
+    estimate: SceneEstimate, bindings: SyncBindings, stowed: Mapping[str, _Stowed]
+) -> None:
+    """Step 1: refuse when anything else lacks an estimate (a guess would mislead the plan)."""
     try:
-        estimate.require([n for n in bindings.names if n not in hidden])
+        estimate.require([n for n in bindings.names if n not in stowed])
     except MissingObjectError as e:
         raise MissingTaskObjectError(e.reasons) from e
+
+
+def _write_estimate(
+    base: Any,
+    state: dict,
+    estimate: SceneEstimate,
+    bindings: SyncBindings,
+    stowed: Mapping[str, _Stowed],
+    drop_height: float,
+    env_idx: int,
+) -> dict[str, F64]:
+    """Step 2: estimated object poses and drawer joints into `state`, at rest; returns the
+    world poses written (before the drop lift)."""
     T_wb = world_from_base(base, env_idx)
-    state = copy.deepcopy(base.get_state_dict())
     written: dict[str, F64] = {}
     for b in bindings.objects:
-        if b.name in hidden:
+        if b.name in stowed:
             continue
         T = T_wb @ estimate.objects[b.name].T_base_obj
         written[b.name] = T
@@ -308,7 +355,7 @@ def sync(
         table = state["actors"] if b.kind is BindingKind.ACTOR else state["articulations"]
         lifted = T.copy()
         if b.kind is BindingKind.ACTOR:
-            lifted[2, 3] += cfg.drop_height
+            lifted[2, 3] += drop_height
         table[b.entity][env_idx, :7] = _raw(lifted)
         table[b.entity][env_idx, 7:13] = 0.0
     for d in bindings.drawers:
@@ -316,31 +363,78 @@ def sync(
         dof = (row.shape[0] - 13) // 2
         row[13 + d.joint_index] = float(estimate.drawers[d.name].q)
         row[13 + dof + d.joint_index] = 0.0
-    if robot is not None:
-        _write_robot(base, state, robot, env_idx)
+    return written
+
+
+def _fixup_notes(
+    base: Any,
+    state: dict,
+    estimate: SceneEstimate,
+    written: Mapping[str, F64],
+    fixups: Sequence[Fixup] | None,
+    env_idx: int,
+) -> list[str]:
+    """Step 2: apply the fix-ups to non-perceived task state; their notes and unknown tags."""
     notes: list[str] = []
     if estimate.unknown_tag_ids:
         notes.append(f"unconfigured tag ids seen (ignored): {sorted(estimate.unknown_tag_ids)}")
     for fix in default_fixups(base) if fixups is None else fixups:
         notes += fix(base, state, env_idx, written)
-    base.set_state_dict(state)
-    if hidden:  # carry stowed objects along with their (re-synced) drawers
-        state = copy.deepcopy(base.get_state_dict())
-        for b in bindings.objects:
-            if b.name in hidden:
-                _, link, T_link_obj = hidden[b.name]
-                T = matrix_of(link.pose.raw_pose[env_idx]) @ T_link_obj
-                state["actors"][b.entity][env_idx, :7] = _raw(T)
-                state["actors"][b.entity][env_idx, 7:13] = 0.0
-        base.set_state_dict(state)
-    resync_controller_targets(base.agent.controller)
-    gripper = None if robot is None else _gripper_action(base, robot.gripper_command)
-    _settle(base, cfg.settle_steps, gripper, env_idx)
+    return notes
 
+
+def _carry_stowed(
+    base: Any, bindings: SyncBindings, stowed: Mapping[str, _Stowed], env_idx: int
+) -> None:
+    """Step 3: move stowed objects along with their (re-synced) drawers."""
+    if not stowed:
+        return
+    state = copy.deepcopy(base.get_state_dict())
+    for b in bindings.objects:
+        if b.name in stowed:
+            s = stowed[b.name]
+            T = matrix_of(s.link.pose.raw_pose[env_idx]) @ s.T_link_obj
+            state["actors"][b.entity][env_idx, :7] = _raw(T)
+            state["actors"][b.entity][env_idx, 7:13] = 0.0
+    base.set_state_dict(state)
+
+
+def _settled_report(
+    base: Any,
+    estimate: SceneEstimate,
+    bindings: SyncBindings,
+    written: Mapping[str, F64],
+    stowed: Mapping[str, _Stowed],
+    robot: RobotState | None,
+    notes: Sequence[str],
+    cfg: SyncConfig,
+    env_idx: int,
+) -> SyncReport:
+    """Step 4: how far settling moved what was written, and the re-parsed symbolic state."""
+    objects, exceeded = _object_residuals(base, bindings, written, cfg, env_idx)
+    drawers, drawers_exceeded = _drawer_residuals(base, estimate, bindings, cfg, env_idx)
+    row = base.current_atoms()[env_idx].detach().cpu().clone()
+    return SyncReport(
+        objects,
+        drawers,
+        base.atom_index.row_to_atoms(row),
+        row,
+        None if robot is None else robot.q.copy(),
+        tuple(exceeded + drawers_exceeded),
+        tuple(notes),
+        cfg.settle_steps,
+        {name: s.drawer.name for name, s in stowed.items()},
+    )
+
+
+def _object_residuals(
+    base: Any, bindings: SyncBindings, written: Mapping[str, F64], cfg: SyncConfig, env_idx: int
+) -> tuple[dict[str, ObjectResidual], list[str]]:
+    """Each written object's settled pose against its estimate, and the residuals over limits."""
     objects: dict[str, ObjectResidual] = {}
     exceeded: list[str] = []
     for b in bindings.objects:
-        if b.name in hidden:
+        if b.name not in written:  # stowed: it kept its simulated pose, there is no estimate
             continue
         settled = _entity_pose(base, b.kind, b.entity, env_idx)
         dt, dr = pose_distance(written[b.name], settled)
@@ -354,7 +448,15 @@ def sync(
                 f"{1000 * cfg.max_translation_residual:.0f} mm / "
                 f"{cfg.max_rotation_residual_deg:.0f} deg): its estimate is not a resting pose"
             )
+    return objects, exceeded
+
+
+def _drawer_residuals(
+    base: Any, estimate: SceneEstimate, bindings: SyncBindings, cfg: SyncConfig, env_idx: int
+) -> tuple[dict[str, JointResidual], list[str]]:
+    """Each drawer's settled joint against its estimate, and the residuals over the limit."""
     drawers: dict[str, JointResidual] = {}
+    exceeded: list[str] = []
     for d in bindings.drawers:
         r = JointResidual(
             d.name,
@@ -367,62 +469,7 @@ def sync(
                 f"drawer {d.name} moved {1000 * r.residual:.1f} mm while settling (limit "
                 f"{1000 * cfg.max_joint_residual:.0f} mm)"
             )
-    row = base.current_atoms()[env_idx].detach().cpu().clone()
-    report = SyncReport(
-        objects,
-        drawers,
-        base.atom_index.row_to_atoms(row),
-        row,
-        None if robot is None else robot.q.copy(),
-        tuple(exceeded),
-        tuple(notes),
-        cfg.settle_steps,
-        {name: h[0].name for name, h in hidden.items()},
-    )
-    if exceeded and cfg.strict:
-        raise SyncResidualError("sync refused: " + "; ".join(exceeded), report)
-    return report
-
-
-# ------------------------------------------------------------------------------ fix-ups
-def relocate_parking_spot(
-    env: Any, state: dict, env_idx: int, placed: Mapping[str, F64], grid: float = 0.01
-) -> list[str]:
-    """StackAtTarget family: keep the table's parking spot `min_separation` from what was synced.
-
-    The spot is not perceived (it is free table space the planner may park a cube on); the
-    planning env drew it at its own reset, so it may lie under a perceived cube. If so it moves
-    to the point of the task's sampling region farthest from every synced object.
-    """
-    cfg = env.config
-    spot = state["task"]["spot_pos"][env_idx].detach().cpu().numpy().astype(np.float64)
-    xy = np.array([T[:2, 3] for T in placed.values()])
-    if len(xy) == 0:
-        return []
-    sep = float(cfg.min_separation)
-    if np.linalg.norm(xy - spot[:2], axis=1).min() >= sep:
-        return []
-    lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
-    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1e-9, grid), np.arange(lo[1], hi[1] + 1e-9, grid))
-    cand = np.stack([gx.ravel(), gy.ravel()], 1)
-    clearance = np.linalg.norm(cand[:, None] - xy[None], axis=2).min(1)
-    best = cand[int(np.argmax(clearance - 1e-3 * np.linalg.norm(cand - spot[:2], axis=1)))]
-    state["task"]["spot_pos"][env_idx, :2] = torch.as_tensor(best, dtype=torch.float32)
-    c = float(clearance.max())
-    warn = "" if c >= sep else f" (less than min_separation {sep} m: the table is crowded)"
-    return [
-        f"parking spot moved from ({spot[0]:.3f}, {spot[1]:.3f}) to ({best[0]:.3f}, "
-        f"{best[1]:.3f}), {c:.3f} m from the nearest synced object{warn}"
-    ]
-
-
-def default_fixups(env: Any) -> list[Fixup]:
-    """The fix-ups a task env needs (by what its task state holds)."""
-    task = env.unwrapped.get_state_dict().get("task", {})
-    out: list[Fixup] = []
-    if "spot_pos" in task and hasattr(env.unwrapped.config, "min_separation"):
-        out.append(relocate_parking_spot)
-    return out
+    return drawers, exceeded
 
 
 __all__ = [
@@ -430,8 +477,6 @@ __all__ = [
     "ObjectResidual",
     "SyncConfig",
     "SyncReport",
-    "default_fixups",
-    "relocate_parking_spot",
     "resync_controller_targets",
     "sync",
     "world_from_base",

@@ -20,8 +20,8 @@ from league_ms.envs.factory import make_task_env
 from league_ms.perception import Perceiver, PerceptionConfig, load_perception_config
 from league_ms.perception.geometry import pose_distance
 from league_ms.real.bindings import SyncBindings, required_objects, resolve_bindings
-from league_ms.real.robot import SimRobot
 from league_ms.real.sim_camera import SimTagSource
+from league_ms.real.sim_robot import SimRobot
 from league_ms.real.sync import matrix_of, world_from_base
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "real"

@@ -13,16 +13,13 @@ import numpy as np
 import pytest
 
 from league_ms.envs.base import REST_QPOS
+from league_ms.motion.trajectory import PANDA_ACCELERATION_LIMITS, PANDA_VELOCITY_LIMITS
+from league_ms.real.dry_run import RecordingRobot
 from league_ms.real.errors import RobotError, TrajectoryLimitError
-from league_ms.real.robot import ROBOT_LIMITS, FrankaConfig, FrankaRobot, RecordingRobot
-from league_ms.real.trajectory import (
-    PANDA_ACCELERATION_LIMITS,
-    PANDA_VELOCITY_LIMITS,
-    JointTrajectory,
-    LimitKind,
-    TrajectoryLimits,
-    check_trajectory,
-)
+from league_ms.real.franka import FrankaConfig, FrankaRobot
+from league_ms.real.limits import TrajectoryLimits, check_trajectory
+from league_ms.real.streaming import ROBOT_LIMITS
+from league_ms.real.trajectory import JointTrajectory, LimitKind
 from tests.real.test_robot import _FakeFranka, grasp_trajectory
 
 REST = REST_QPOS[:7]

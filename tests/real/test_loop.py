@@ -17,10 +17,13 @@ from league_ms.league.skills import scripted_skills
 from league_ms.perception import ImageSizeError
 from league_ms.perception.sources import CallableSource, write_image
 from league_ms.real.cli import RealConfig, real_main
+from league_ms.real.dry_run import RecordingRobot
 from league_ms.real.errors import MissingTaskObjectError, TrajectoryLimitError
+from league_ms.real.limits import TrajectoryLimits, check_trajectory
 from league_ms.real.loop import LoopStatus, RealLoop, RealLoopConfig
-from league_ms.real.robot import ROBOT_LIMITS, RecordingRobot, SimRobot, SimRobotConfig
-from league_ms.real.trajectory import JointTrajectory, TrajectoryLimits, check_trajectory
+from league_ms.real.sim_robot import SimRobot, SimRobotConfig
+from league_ms.real.streaming import ROBOT_LIMITS
+from league_ms.real.trajectory import JointTrajectory
 
 
 def test_dry_run_stack_three_with_the_simulator_as_robot(tmp_path, capsys):

@@ -14,17 +14,14 @@ from league_ms.envs.base import REST_QPOS
 from league_ms.envs.factory import make_task_env
 from league_ms.envs.primitives import ScriptedPrimitive
 from league_ms.league.skills import scripted_skills
+from league_ms.motion.trajectory import PANDA_VELOCITY_LIMITS
+from league_ms.real.dry_run import RecordingRobot
 from league_ms.real.errors import MissingDependencyError, RobotError
+from league_ms.real.franka import FrankaConfig, FrankaRobot, split_at_gripper_events
 from league_ms.real.recording import record_trajectory
-from league_ms.real.robot import (
-    FrankaConfig,
-    FrankaRobot,
-    RecordingRobot,
-    RobotInterface,
-    SimRobot,
-    split_at_gripper_events,
-)
-from league_ms.real.trajectory import PANDA_VELOCITY_LIMITS, JointTrajectory
+from league_ms.real.robot import RobotInterface
+from league_ms.real.sim_robot import SimRobot
+from league_ms.real.trajectory import JointTrajectory
 
 REST = REST_QPOS[:7]
 

@@ -11,17 +11,15 @@ import pytest
 from league_ms.envs.base import REST_QPOS
 from league_ms.motion.robot_model import load_panda_model
 from league_ms.real.errors import TrajectoryFormatError, TrajectoryLimitError
-from league_ms.real.trajectory import (
-    PANDA_JOINTS,
+from league_ms.real.limits import (
     PANDA_LOWER,
     PANDA_UPPER,
-    JointTrajectory,
-    LimitKind,
     TrajectoryLimits,
     check_trajectory,
     require_within_limits,
     tcp_positions,
 )
+from league_ms.real.trajectory import PANDA_JOINTS, JointTrajectory, LimitKind
 
 REST = REST_QPOS[:7]
 DT = 0.05
