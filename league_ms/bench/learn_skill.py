@@ -225,6 +225,11 @@ class _Evaluator:
         return self.cfg.stop_at is not None and res.success_rate >= self.cfg.stop_at
 
 
+def _skill_config(cfg: BenchLearnSkillConfig) -> SkillEnvConfig:
+    # success = the operator's effects, as when the recorded numbers were taken
+    return SkillEnvConfig(operator=cfg.skill, horizon=cfg.horizon, verify="effects")
+
+
 def run_algo(
     algo: str,
     cfg: BenchLearnSkillConfig,
@@ -233,8 +238,7 @@ def run_algo(
     log: Callable[[str], None] | None = print,
 ) -> AlgoResult:
     """Train one algorithm from scratch on `cfg.workers` processes and evaluate it on the way."""
-    skill = SkillEnvConfig(operator=cfg.skill, horizon=cfg.horizon)
-    spec = SkillEnvSpec(train_pool, skill, env_id=f"{cfg.task}-v0")
+    spec = SkillEnvSpec(train_pool, _skill_config(cfg), env_id=f"{cfg.task}-v0")
     vec = make_skill_vec_env(spec, cfg.workers)
     try:
         if algo == "sac":
@@ -345,9 +349,7 @@ def main(cfg: BenchLearnSkillConfig) -> list[dict[str, Any]]:
             f"start states: {len(train_pool)} train / {len(eval_pool)} eval "
             f"({cfg.approach.value} approach) in {pool_s:.1f} s"
         )
-        eval_env = SkillEnv(
-            env, eval_pool, SkillEnvConfig(operator=cfg.skill, horizon=cfg.horizon), seed=cfg.seed
-        )
+        eval_env = SkillEnv(env, eval_pool, _skill_config(cfg), seed=cfg.seed)
         log = functools.partial(console.print, highlight=False)
         results = [run_algo(a, cfg, train_pool, eval_env, log) for a in cfg.algos]
     finally:

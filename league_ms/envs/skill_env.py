@@ -74,11 +74,13 @@ SKILL_ACTION_BOUND = (0.25, 0.25, 0.25, 0.5, 1.0)
 
 @dataclass
 class SkillEnvConfig:
-    """One lifted operator as an RL environment."""
+    """One lifted operator as an RL environment. A run's SkillEnvs are configured by
+    `OperatorSpec.skill_env_config` (league_ms.league.execution), so training and execution
+    agree; these defaults (the execution's horizon and verification) serve a standalone env."""
 
     operator: str = "Pick"
     """Lifted operator name (a PDDL action of the task)."""
-    horizon: int = 50
+    horizon: int = 80
     """Skill horizon H: an episode is truncated after this many policy steps."""
     full_state: bool = False
     """Observe every object (+ a one-hot of the binding) instead of EXTRACT (Symb+RL)."""
@@ -104,7 +106,7 @@ class SkillEnvConfig:
     of the TCP. 0.25 caps translation at 2.5 cm per step (the scripted skills' speed) and 0.5 the
     yaw at 0.05 rad per step. The learners map their [-1, 1] outputs onto this box
     (`action_low`/`action_high`) and save it with their weights, so an executed skill keeps it."""
-    verify: str = "effects"
+    verify: str = "full"
     """"effects": success = op's effects hold. "full": also the frame atoms (true at the start,
     neither added nor deleted by op) hold, and R_psi counts as 0 while one is lost; the
     execution's `verify: full` (F(x, op) subset of PARSE(x')) seen from inside the skill."""
