@@ -30,8 +30,8 @@ from league_ms.envs.start_pool import StartStatePool
 from league_ms.league.evaluation import evaluate_goal
 from league_ms.league.execution import ExecutionConfig, make_primitives, try_solve_task
 from league_ms.league.skills import LearnedSkill
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.sac import SAC, SACConfig, train_sac
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.sac import SAC, SACConfig, train_sac
 from league_ms.symbolic.search import plan_task
 
 

@@ -60,7 +60,7 @@ from league_ms.envs.pieces import (
     lid_edge,
     lid_point,
 )
-from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.scripted import ScriptedSkillConfig, WaypointController
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "make_coffee"
@@ -321,13 +321,13 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
             goal, yaw, 0.0, control.GRIPPER_CLOSED, transit_z=torch.maximum(over[:, 2], goal[:, 2])
         )
 
-    def scripted_skills(
+    def waypoint_controllers(
         self, config: ScriptedSkillConfig | None = None
-    ) -> dict[str, WaypointSkill]:
-        """The contract skills (Pick, Pull, Push) plus InsertHolder and CloseLid."""
+    ) -> dict[str, WaypointController]:
+        """The contract controllers (Pick, Pull, Push) plus InsertHolder and CloseLid."""
         from league_ms.envs import scripted_articulated as sa
 
-        skills = super().scripted_skills(config)
+        skills = super().waypoint_controllers(config)
         skills["InsertHolder"] = sa.InsertHolder(self, config=config)
         skills["CloseLid"] = sa.CloseLid(
             self, edge_margin=self.config.close_lid_margin, config=config

@@ -58,7 +58,7 @@ from league_ms.envs.scripted import (
     ScriptedSkillConfig,
     SideInsert,
     TopDownPick,
-    WaypointSkill,
+    WaypointController,
 )
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
@@ -283,10 +283,10 @@ class PegInHoleEnv(LeagueTaskEnv):
     # ----------------------------------------------------------------------------------------
     # Scripted skills and operator rewards
 
-    def scripted_skills(
+    def waypoint_controllers(
         self, config: ScriptedSkillConfig | None = None
-    ) -> dict[str, WaypointSkill]:
-        """Privileged waypoint skills per lifted operator (league_ms.envs.scripted)."""
+    ) -> dict[str, WaypointController]:
+        """Privileged waypoint controllers per lifted operator (league_ms.envs.scripted)."""
         cfg = self.config
         return {
             "Pick": TopDownPick(self, GRASP_PERIOD_PEG, lift_height=0.12, config=config),

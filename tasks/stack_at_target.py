@@ -49,7 +49,7 @@ from league_ms.envs.scripted import (
     PlaceOnSupport,
     ScriptedSkillConfig,
     TopDownPick,
-    WaypointSkill,
+    WaypointController,
 )
 from league_ms.envs.stacking import StackingClassifiers
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
@@ -270,10 +270,10 @@ class StackAtTargetEnv(StackingClassifiers, LeagueTaskEnv):
     # ----------------------------------------------------------------------------------------
     # Scripted skills and operator rewards
 
-    def scripted_skills(
+    def waypoint_controllers(
         self, config: ScriptedSkillConfig | None = None
-    ) -> dict[str, WaypointSkill]:
-        """Privileged waypoint skills per lifted operator (league_ms.envs.scripted)."""
+    ) -> dict[str, WaypointController]:
+        """Privileged waypoint controllers per lifted operator (league_ms.envs.scripted)."""
         return {
             "Pick": TopDownPick(self, GRASP_PERIOD_CUBE, lift_height=0.12, config=config),
             "Place": PlaceOnSupport(self, config),

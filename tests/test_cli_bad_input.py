@@ -301,7 +301,7 @@ def test_ctrl_c_while_training_leaves_a_checkpoint_that_resumes(tmp_path):
     assert len(lines) == 2 and "interrupted" in lines[0] and str(ckpt) in lines[0], err
     run_dir = ckpt.parent.parent
     assert lines[1].strip() == f"resume with: league-ms train --resume {run_dir}"
-    from league_ms.skills.checkpoint import read_header
+    from league_ms.learning.checkpoint import read_header
 
     assert read_header(ckpt).kind  # whole and checked
     assert not list(run_dir.rglob("*.tmp"))

@@ -127,7 +127,7 @@ def test_league_config_ranges_are_checked_at_load(tmp_path, yaml_text, line, mes
     ],
 )
 def test_ppo_config_ranges(change) -> None:
-    from league_ms.skills.ppo import PPOConfig
+    from league_ms.learning.ppo import PPOConfig
 
     (name,) = change
     with pytest.raises(ValueError, match=rf"{name} must be"):
@@ -138,8 +138,8 @@ def test_defaults_and_shipped_configs_are_valid() -> None:
     from pathlib import Path
 
     from league_ms.league.config import LeagueConfig
-    from league_ms.skills.ppo import PPOConfig
-    from league_ms.skills.sac import SACConfig
+    from league_ms.learning.ppo import PPOConfig
+    from league_ms.learning.sac import SACConfig
 
     SACConfig(), PPOConfig(), LeagueConfig(), PPOConfig(target_kl=None)
     root = Path(__file__).resolve().parents[1]

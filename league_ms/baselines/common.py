@@ -9,7 +9,7 @@ same metrics records as league_ms.league.curriculum, so plots and reports read e
 - "eval": every `eval.every_rounds` rounds, `GoalEvaluation.record()` on the training goal with
   the fixed evaluation seeds.
 
-Checkpoints are atomic (league_ms.skills.checkpoint) and record how many metrics lines existed,
+Checkpoints are atomic (league_ms.learning.checkpoint) and record how many metrics lines existed,
 so a resumed run truncates what was logged after its last checkpoint, as the curriculum does.
 The trained policy is also written on its own (`policy.ckpt`, small) for evaluations.
 """
@@ -24,8 +24,8 @@ import torch
 
 from league_ms.league.evaluation import GoalEvaluation
 from league_ms.league.runs import RunDir, RunError
-from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
-from league_ms.skills.vec_env import StepResult
+from league_ms.learning.checkpoint import load_checkpoint, save_checkpoint
+from league_ms.learning.vec_env import StepResult
 
 POLICY_FILE = "policy.ckpt"
 POLICY_KIND = "baseline-policy"
@@ -169,7 +169,7 @@ def load_state(run: RunDir, kind: str) -> tuple[BaselineState, dict[str, Any]]:
 
 def save_policy(run: RunDir, method: str, algorithm: str, learner: Any, **meta: Any) -> None:
     """The trained policy alone (no replay buffer): what evaluations and reports load."""
-    from league_ms.skills.training import config_dict
+    from league_ms.learning.training import config_dict
 
     payload = {
         "method": method,

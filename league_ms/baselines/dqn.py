@@ -8,7 +8,7 @@ of a fixed, enumerated set, so a Q network with one output per choice suffices:
     loss   = Huber(Q(s, a) - target)
 
 with a Polyak-averaged target network and epsilon-greedy exploration from the learner's own
-generator (reproducible). Transitions live in league_ms.skills.replay_buffer.ReplayBuffer with
+generator (reproducible). Transitions live in league_ms.learning.replay_buffer.ReplayBuffer with
 the action index stored as a 1-vector (exact in float32 for any realistic set size).
 """
 
@@ -20,8 +20,8 @@ from typing import Any
 import torch
 from torch.nn import functional as F
 
-from league_ms.skills.networks import mlp
-from league_ms.skills.replay_buffer import ReplayBatch
+from league_ms.learning.networks import mlp
+from league_ms.learning.replay_buffer import ReplayBatch
 
 
 @dataclass

@@ -18,7 +18,7 @@ Sec. IV-C see the whole task:
   stage (the skills' horizon H by default), so a flat policy gets the time budget LEAGUE's
   skills get for the same plan.
 
-`FlatTaskEnv` satisfies the learners' batched-env protocol (league_ms.skills.vec_env) over one
+`FlatTaskEnv` satisfies the learners' batched-env protocol (league_ms.learning.vec_env) over one
 LeagueTaskEnv of any num_envs: CPU (num_envs=1, in process) or GPU (one batched env). Resets go to
 the env's initial-state distribution unless a `StartSampler` puts some envs into recorded states
 (CRL's reverse curriculum). `evaluate_flat` scores a flat policy with the same fixed seeds and the
@@ -38,8 +38,8 @@ from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.extract import REL_TCP, ROBOT_SEGMENTS, SkillObservation
 from league_ms.envs.skill_env import SkillEnvConfig
 from league_ms.league.evaluation import GoalEvaluation
-from league_ms.skills.layout import ObservationLayout
-from league_ms.skills.vec_env import StepResult
+from league_ms.learning.layout import ObservationLayout
+from league_ms.learning.vec_env import StepResult
 
 
 class FlatEnvError(RuntimeError):

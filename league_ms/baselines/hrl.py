@@ -59,7 +59,7 @@ from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import GoalEvaluation
 from league_ms.league.runs import RunDir
 from league_ms.league.skills import scripted_skills
-from league_ms.skills.replay_buffer import ReplayBuffer
+from league_ms.learning.replay_buffer import ReplayBuffer
 
 CHECKPOINT_KIND = "baseline-hrl"
 TRAIN_SEED = 300_000_000

@@ -5,7 +5,7 @@
         every E rounds: evaluate the deterministic policy on the training goal (fixed seeds)
         log, save the policy, checkpoint
 
-The learner is league_ms.skills.sac (the skills' learner, same hyper-parameters `cfg.sac`), one
+The learner is league_ms.learning.sac (the skills' learner, same hyper-parameters `cfg.sac`), one
 policy for the whole task. A "round" is `curriculum.train_steps` env steps, so the budget, the
 evaluation schedule and the metrics match a LEAGUE run with the same config. CRL
 (league_ms.baselines.crl) is this loop with a reverse curriculum over the start states.
@@ -44,8 +44,8 @@ from league_ms.baselines.flat_env import StartSampler, evaluate_flat, flat_env_f
 from league_ms.league.config import LeagueConfig
 from league_ms.league.evaluation import GoalEvaluation
 from league_ms.league.runs import RunDir
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.sac import SAC, SACConfig, train_sac
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.sac import SAC, SACConfig, train_sac
 
 CHECKPOINT_KIND = "baseline-flat-sac"
 

@@ -37,7 +37,7 @@ def evaluate_skills(
     from league_ms.envs.extract import SkillObservation
     from league_ms.league.curriculum import make_execution_env
     from league_ms.league.skills import LearnedSkill, ScriptedSkill
-    from league_ms.skills.library import SkillLibrary
+    from league_ms.learning.library import SkillLibrary
 
     full_state = cfg.curriculum.full_state or cfg.method == "symb-rl"
     library = SkillLibrary(run.path / "skills")

@@ -29,12 +29,12 @@ from rich.console import Console
 from rich.table import Table
 
 from league_ms.bench.learn_peer import ReferencePPO, ReferenceSAC
-from league_ms.skills.ppo import PPO, PPOBatch, PPOConfig, train_ppo
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
-from league_ms.skills.training import TrainProgress
-from league_ms.skills.vec_env import BatchedEnv
+from league_ms.learning.ppo import PPO, PPOBatch, PPOConfig, train_ppo
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.training import TrainProgress
+from league_ms.learning.vec_env import BatchedEnv
 
 
 @dataclass
@@ -279,11 +279,11 @@ TOY_SAC = SACConfig(
     updates_per_step=0.25,
     buffer_size=100_000,
 )
-"""The toy setting of tests/skills/test_sac.py."""
+"""The toy setting of tests/learning/test_sac.py."""
 TOY_PPO = PPOConfig(
     hidden=(64, 64), num_steps=30, num_minibatches=4, update_epochs=4, gamma=0.9, lr=1e-3
 )
-"""The toy setting of tests/skills/test_ppo.py."""
+"""The toy setting of tests/learning/test_ppo.py."""
 
 
 def plot_curves(results: Sequence[TimeToSuccess], path: str | Path, title: str) -> Path:

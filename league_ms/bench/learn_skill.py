@@ -35,10 +35,10 @@ from league_ms.envs.start_pool import (
     approach_start_states,
     collect_start_states,
 )
-from league_ms.skills.evaluate import evaluate_policy
-from league_ms.skills.ppo import PPO, PPOConfig, train_ppo
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.training import TrainProgress
+from league_ms.learning.evaluate import evaluate_policy
+from league_ms.learning.ppo import PPO, PPOConfig, train_ppo
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.training import TrainProgress
 
 THRESHOLDS = (0.5, 0.8)
 """Success rates whose first crossing the table reports."""

@@ -37,7 +37,7 @@ from league_ms.envs.geometry import (
 )
 from league_ms.envs.grasp import GraspDetector, PairwiseContactForces
 from league_ms.envs.pieces import DrawerCabinet, DrawerCabinetGeometry
-from league_ms.envs.scripted import ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.scripted import ScriptedSkillConfig, WaypointController
 from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
 
 HANDLE_GRIP = 0.0
@@ -454,13 +454,13 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
     # ----------------------------------------------------------------------------------------
     # Scripted skills
 
-    def scripted_skills(
+    def waypoint_controllers(
         self, config: ScriptedSkillConfig | None = None
-    ) -> dict[str, WaypointSkill]:
-        """Privileged waypoint skills for the contract operators in this task's domain."""
+    ) -> dict[str, WaypointController]:
+        """Privileged waypoint controllers for the contract operators in this task's domain."""
         from league_ms.envs import scripted_articulated as sa
 
-        skills: dict[str, WaypointSkill] = {
+        skills: dict[str, WaypointController] = {
             "Pick": sa.WristNeutralPick(
                 self, self.PICK_YAW_PERIOD, lift_height=self.config.pick_lift, config=config
             ),

@@ -15,7 +15,7 @@ import torch
 
 from league_ms.envs import control
 from league_ms.envs.symbolic_env import POSE_DIM
-from league_ms.skills.layout import ObservationLayout
+from league_ms.learning.layout import ObservationLayout
 from league_ms.symbolic.structs import LiftedOperator
 
 ROBOT_SEGMENTS: tuple[tuple[str, int], ...] = (

@@ -21,8 +21,8 @@ from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.extract import SkillEnvError
 from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
 from league_ms.envs.start_pool import StartStateError, StartStatePool
-from league_ms.skills.layout import ObservationLayout
-from league_ms.skills.vec_env import GymVectorAdapter, make_gym_vector_env
+from league_ms.learning.layout import ObservationLayout
+from league_ms.learning.vec_env import GymVectorAdapter, make_gym_vector_env
 
 
 @dataclass

@@ -31,7 +31,7 @@ import torch
 
 from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
-from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointSkill
+from league_ms.envs.scripted import Phase, ScriptedSkillConfig, WaypointController
 from league_ms.envs.transitions import TransitionGoal
 
 if TYPE_CHECKING:  # the OMPL primitive imports this module
@@ -91,7 +91,7 @@ def run_to_end(primitive: Any, env: Any, op_ids: torch.Tensor, mask: torch.Tenso
 # Scripted: waypoints on the 5-DoF controller
 
 
-class _GoalWaypoints(WaypointSkill):
+class _GoalWaypoints(WaypointController):
     """Rise to the transit height, move over the goal, descend onto it, hold (phase 3)."""
 
     def __init__(

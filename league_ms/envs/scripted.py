@@ -3,16 +3,19 @@
 They read the ground operator's object features (exact poses, so "privileged") and drive the TCP
 through phases such as above -> descend -> close -> lift. They exist to prove each task solvable,
 to exercise predicates and rewards in tests, and to serve as the Symb+MP baseline's executor.
+Wrapped as a skill policy, a controller is a `ScriptedSkill` ("skill" always means a policy for
+one lifted operator).
 
-A skill runs batched: `act(args)` takes [N, arity] object indices (so envs can run different
+A waypoint controller (`WaypointController`, built by the task's `waypoint_controllers()`) runs
+batched: `act(args)` takes [N, arity] object indices (so envs can run different
 ground operators of the same lifted operator) and keeps one phase counter per env. Each phase
 gives a TCP goal (position in the robot base frame, yaw, gripper), a tolerance and a dwell; the
 action moves the controller's *target* pose toward the goal by at most `max_step` per step, so
 the commanded pose converges exactly (pd_ee_target_delta_pose integrates on the target).
 
 `execute_plan(env, plan)` is the small executor the tests use: for each ground operator it runs
-the operator's skill until the effects hold in every env or `horizon` steps pass, and records the
-steps, the effect check and the R_psi trace.
+the operator's controller until the effects hold in every env or `horizon` steps pass, and
+records the steps, the effect check and the R_psi trace.
 """
 
 from __future__ import annotations
@@ -83,8 +86,8 @@ class Phase:
     """Yaw tolerance (rad); None = the config's yaw_tol."""
 
 
-class WaypointSkill:
-    """Base of the scripted skills: batched phase machine over `phases(s, args)`."""
+class WaypointController:
+    """Base of the waypoint controllers: a batched phase machine over `phases(s, args)`."""
 
     operator: str = ""
 
@@ -163,7 +166,7 @@ class WaypointSkill:
         return p
 
 
-class TopDownPick(WaypointSkill):
+class TopDownPick(WaypointController):
     """Pick(?o, ...): rise, move above o with a symmetric grasp yaw, descend, close, lift.
 
     `yaw_period` is the grasp symmetry of the object's footprint: pi/2 for a cube, pi for a
@@ -203,7 +206,7 @@ class TopDownPick(WaypointSkill):
         ]
 
 
-class PlaceOnSupport(WaypointSkill):
+class PlaceOnSupport(WaypointController):
     """Place(?o, ?s): carry o above s's resting point, lower it until it nearly touches, open.
 
     Goals are corrected by the grasp offset (TCP minus object), so an off-centre grasp still
@@ -232,7 +235,7 @@ class PlaceOnSupport(WaypointSkill):
         ]
 
 
-class SideInsert(WaypointSkill):
+class SideInsert(WaypointController):
     """Insert(?peg, ?hole): align the held peg with the hole axis in front of it, push, release.
 
     Uses the hole frame (x(o) pose of a hole: origin at the mouth, x axis into the block) and the
@@ -295,21 +298,22 @@ def _own_ids(env: LeagueTaskEnv, operator: str, op_ids: torch.Tensor, mask: torc
 
 
 class ScriptedSkill:
-    """The task's privileged scripted controller for one lifted operator."""
+    """A scripted skill: the task's privileged waypoint controller for one lifted operator, as a
+    skill policy (league_ms.league.skills.SkillPolicy)."""
 
     def __init__(self, operator: str, config: Any = None, skill: Any = None) -> None:
         self.operator = operator
         self.config = config
         self._skills: dict[int, Any] = {}
         self._given = skill
-        """A built WaypointSkill to use (its env's), instead of the task's own."""
+        """A built WaypointController to use (its env's), instead of the task's own."""
 
     def _skill(self, env: LeagueTaskEnv) -> Any:
         if self._given is not None:
             return self._given
         key = id(env)
         if key not in self._skills:
-            skills = env.scripted_skills(self.config)
+            skills = env.waypoint_controllers(self.config)
             if self.operator not in skills:
                 raise KeyError(f"{type(env).__name__} has no scripted skill for {self.operator}")
             self._skills[key] = skills[self.operator]
@@ -367,10 +371,10 @@ def execute_plan(
     env,
     plan: Sequence[GroundOperator],
     horizon: int = 150,
-    skills: dict[str, WaypointSkill] | None = None,
+    skills: dict[str, WaypointController] | None = None,
     on_step: Callable[[GroundOperator, int, dict], None] | None = None,
 ) -> PlanExecution:
-    """Run `plan` in every env with scripted skills (the task's `scripted_skills()` unless given).
+    """Run `plan` in every env with waypoint controllers (the task's own unless given).
 
     `env` may be wrapped (steps go through the wrappers). Each env runs through the plan on its
     own (league_ms.envs.plan_runner): an operator runs until its effects hold in that env or
@@ -380,7 +384,7 @@ def execute_plan(
     from league_ms.envs.plan_runner import PlanRunner
 
     base: LeagueTaskEnv = env.unwrapped
-    waypoints = skills if skills is not None else base.scripted_skills()
+    waypoints = skills if skills is not None else base.waypoint_controllers()
     missing = sorted({op.name for op in plan} - set(waypoints))
     if missing:
         raise ScriptedSkillError(f"no scripted skill for operator {missing[0]}")

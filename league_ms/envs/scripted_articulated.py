@@ -26,7 +26,7 @@ from league_ms.envs.geometry import from_local, local_x_axis, wrap_angle, yaw_of
 from league_ms.envs.geometry import reduce_angle as _reduce
 from league_ms.envs.geometry import wrist_neutral_yaw as _comfortable
 from league_ms.envs.pieces import lid_point
-from league_ms.envs.scripted import Phase, ScriptedSkillConfig, TopDownPick, WaypointSkill
+from league_ms.envs.scripted import Phase, ScriptedSkillConfig, TopDownPick, WaypointController
 
 if TYPE_CHECKING:
     from league_ms.envs.articulated import ArticulatedTaskEnv
@@ -54,7 +54,7 @@ class WristNeutralPick(TopDownPick):
         return phases
 
 
-class _HandleSkill(WaypointSkill):
+class _HandleSkill(WaypointController):
     """Grasp the handle bar of cabinet args[:, 0] and move it to extension `target(ext)`."""
 
     env: ArticulatedTaskEnv
@@ -103,7 +103,7 @@ class PushDrawer(_HandleSkill):
         return 0.0
 
 
-class PlaceInDrawer(WaypointSkill):
+class PlaceInDrawer(WaypointController):
     """Place(?o, ?c): carry o over c's open tray, turn its axis along the tray, lower, release.
 
     The held object's x axis (a hammer's handle) is turned onto the tray's long axis (the
@@ -140,7 +140,7 @@ class PlaceInDrawer(WaypointSkill):
         ]
 
 
-class InsertHolder(WaypointSkill):
+class InsertHolder(WaypointController):
     """InsertHolder(?o, ?m): carry the pod over the holder, square it to the cavity, lower it
     onto the mouth, let it drop into the holder, rise.
 
@@ -198,7 +198,7 @@ class InsertHolder(WaypointSkill):
         ]
 
 
-class CloseLid(WaypointSkill):
+class CloseLid(WaypointController):
     """CloseLid(?m): go over and behind the open lid, push its top face forward past vertical
     along its arc, after which gravity closes it, and press it down.
 

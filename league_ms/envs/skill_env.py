@@ -21,7 +21,7 @@ Pick(cube1, table) or Pick(cube2, target). Then
   0.04 m from op's object, or the held object 0.04 m from its placement position
   (league_ms.envs.primitives: OMPL with a scripted fallback, or 5-DoF waypoints).
 
-`SkillEnv` itself satisfies the learners' batched-env protocol (league_ms.skills.vec_env): torch
+`SkillEnv` itself satisfies the learners' batched-env protocol (league_ms.learning.vec_env): torch
 tensors with a leading num_envs on env.device, same-step auto-reset, `info["final_obs"]` and
 `info["success"]`. EXTRACT is league_ms.envs.extract; building SkillEnvs in this process or in
 CPU worker processes is league_ms.envs.factory.
@@ -42,7 +42,7 @@ from league_ms.envs.base import LeagueTaskEnv
 from league_ms.envs.extract import SkillEnvError, SkillObservation
 from league_ms.envs.primitives import make_primitive
 from league_ms.envs.start_pool import StartStateError, StartStatePool
-from league_ms.skills.vec_env import StepResult
+from league_ms.learning.vec_env import StepResult
 
 
 class RewardMode(str, enum.Enum):
@@ -342,7 +342,7 @@ class SkillEnv:
 
     def register_instances(self, buffer: Any) -> None:
         """Register this env's ground instances in a replay buffer so `info["instance"]` ids
-        agree with `buffer.instances` (league_ms.skills.replay_buffer); raises if they cannot."""
+        agree with `buffer.instances` (league_ms.learning.replay_buffer); raises if they cannot."""
         for i, label in enumerate(self.instance_labels):
             got = buffer.instance_id(label)
             if got != i:

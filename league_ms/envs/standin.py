@@ -297,7 +297,7 @@ class StandInStackEnv(StackingClassifiers, SymbolicTaskMixin):
         cube = s.take(s.pose, args[:, :1])[:, 0]
         return carry_goal(s.tcp, cube, self.support_top(s, args[:, 1:2])[:, 0], height)
 
-    def scripted_skills(self, config: Any = None) -> dict[str, Any]:
+    def waypoint_controllers(self, config: Any = None) -> dict[str, Any]:
         from league_ms.envs.scripted import GRASP_PERIOD_CUBE, PlaceOnSupport, TopDownPick
 
         return {

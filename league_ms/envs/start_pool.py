@@ -9,7 +9,7 @@ one pool for the lifted Pick.
 The rows are kept stacked ([P, ...] tensors per state leaf, on the CPU), so resetting many GPU envs
 is one gather and one `set_state_dict(rows, env_idx)`, no Python loop over envs. A pool is plain
 tensors, strings and bools: it pickles (CPU worker processes get a copy) and `save`/`load` write a
-checked checkpoint file (league_ms.skills.checkpoint) the curriculum can keep across rounds.
+checked checkpoint file (league_ms.learning.checkpoint) the curriculum can keep across rounds.
 
 `collect_start_states` fills a pool by running the task's privileged scripted skills along each
 env's oracle plan up to the operator (league_ms.envs.scripted); `approach_start_states` turns a pool
@@ -284,14 +284,14 @@ class StartStatePool:
         return pool
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Atomic, checksummed file (league_ms.skills.checkpoint) of kind `start-state-pool`."""
-        from league_ms.skills.checkpoint import save_checkpoint
+        """Atomic, checksummed file (league_ms.learning.checkpoint) of kind `start-state-pool`."""
+        from league_ms.learning.checkpoint import save_checkpoint
 
         save_checkpoint(path, self.state_dict(), POOL_KIND)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> StartStatePool:
-        from league_ms.skills.checkpoint import load_checkpoint
+        from league_ms.learning.checkpoint import load_checkpoint
 
         return cls.from_state_dict(load_checkpoint(path, kind=POOL_KIND))
 
@@ -335,7 +335,7 @@ def collect_start_states(
     """Record `n` states where a ground instance of `operator` is next in the oracle plan.
 
     Every env resets (seed `seed + episode`), takes its oracle plan, and runs the task's scripted
-    skills (`env.scripted_skills()` unless given) along it, batched over envs with different
+    skills (`env.waypoint_controllers()` unless given) along it, batched over envs with different
     plans. Whenever the current plan step is a ground instance of `operator` whose preconditions
     hold, the state is recorded with that binding (source "scripted"). Envs whose scripted skill
     fails (no effects within `horizon`) end their episode early.
@@ -349,7 +349,7 @@ def collect_start_states(
     pool = pool if pool is not None else StartStatePool.for_env(env, operator)
     if pool.operator != operator:
         raise StartStateError(f"collect_start_states({operator!r}) got a pool of {pool.operator}")
-    waypoints = skills if skills is not None else env.scripted_skills()
+    waypoints = skills if skills is not None else env.waypoint_controllers()
     lifted = [op.name for op in env.operators]
     if operator not in lifted:
         raise StartStateError(f"{type(env).__name__} has no lifted operator {operator!r}")

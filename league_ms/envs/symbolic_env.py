@@ -216,8 +216,8 @@ class SymbolicTaskMixin:
         """Task-specific quantities to cache in StepState.extra (given base-frame poses)."""
         return {}
 
-    def scripted_skills(self, config: Any = None) -> dict[str, Any]:
-        """Lifted operator name -> privileged scripted skill (league_ms.envs.scripted)."""
+    def waypoint_controllers(self, config: Any = None) -> dict[str, Any]:
+        """Lifted operator name -> privileged waypoint controller (league_ms.envs.scripted)."""
         raise NotImplementedError(f"{type(self).__name__} defines no scripted skills")
 
     def support_top(self, s: StepState, sup: torch.Tensor) -> torch.Tensor:

@@ -198,7 +198,7 @@ def _check_start(league: LeagueConfig) -> None:
     """Everything a run needs that can be checked before its directory exists: the method, the
     task's goal and operators named by the curriculum, and the skill library it starts from."""
     from league_ms.envs.base import load_task_symbols
-    from league_ms.skills.library import SkillLibrary, SkillLibraryError
+    from league_ms.learning.library import SkillLibrary, SkillLibraryError
 
     if league.method not in METHODS:
         raise ConfigError(f"unknown method {league.method!r}; methods: {', '.join(METHODS)}")
@@ -240,7 +240,7 @@ def _check_start(league: LeagueConfig) -> None:
 def train_main(cfg: TrainConfig) -> int:
     from league_ms.league.plots import plot_proficiency, plot_progress
     from league_ms.league.runs import RunDir, RunError
-    from league_ms.skills.library import SkillLibraryError
+    from league_ms.learning.library import SkillLibraryError
 
     try:
         if cfg.resume:
@@ -340,7 +340,7 @@ def load_skills(env: Any, source: str, fallback_scripted: bool = False) -> dict[
     """Skill policies for every operator of `env` from a library dir, a run dir, or 'scripted'."""
     from league_ms.envs.extract import SkillObservation
     from league_ms.league.skills import LearnedSkill, ScriptedSkill, scripted_skills
-    from league_ms.skills.library import SkillLibrary, SkillLibraryError
+    from league_ms.learning.library import SkillLibrary, SkillLibraryError
 
     if source == "scripted":
         return scripted_skills(env)
@@ -411,7 +411,7 @@ def _check_run_args(
 ) -> None:
     """eval / solve / demo arguments, checked before any env is made (ConfigError naming the
     flag and its value)."""
-    from league_ms.skills.library import SkillLibraryError
+    from league_ms.learning.library import SkillLibraryError
 
     if skills != "scripted" and not Path(skills).is_dir():
         raise SkillLibraryError(

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from league_ms.league.execution import ExecutionConfig
-from league_ms.skills.sac import SACConfig
+from league_ms.learning.sac import SACConfig
 
 
 @dataclass(frozen=True)

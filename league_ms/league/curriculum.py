@@ -39,10 +39,10 @@ from league_ms.league.execution import (
 )
 from league_ms.league.runs import RunDir, RunError
 from league_ms.league.skills import LearnedSkill, ScriptedSkill, SkillPolicy
-from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
-from league_ms.skills.library import SkillLibrary
-from league_ms.skills.replay_buffer import OperatorBuffers
-from league_ms.skills.sac import SAC, train_sac
+from league_ms.learning.checkpoint import load_checkpoint, save_checkpoint
+from league_ms.learning.library import SkillLibrary
+from league_ms.learning.replay_buffer import OperatorBuffers
+from league_ms.learning.sac import SAC, train_sac
 
 CHECKPOINT_KIND = "league-run"
 

@@ -4,7 +4,7 @@
         config.yaml        the resolved config (after file + CLI overrides)
         meta.json          git revision, package versions, command line, start time
         metrics.jsonl      one JSON object per line, each with a monotone "step" (env steps)
-        checkpoints/       atomic checkpoints (league_ms.skills.checkpoint), latest.ckpt last
+        checkpoints/       atomic checkpoints (league_ms.learning.checkpoint), latest.ckpt last
         plots/, videos/
 
 Resuming (`RunDir.open(path)`) truncates metrics.jsonl to the records the last checkpoint had
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from league_ms.skills.checkpoint import atomic_write_text
+from league_ms.learning.checkpoint import atomic_write_text
 
 PACKAGES = ("league-ms", "torch", "mani-skill", "sapien", "gymnasium", "numpy", "ompl", "pin")
 

@@ -32,7 +32,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from league_ms.skills.checkpoint import atomic_write_text
+from league_ms.learning.checkpoint import atomic_write_text
 from league_ms.sweep.config import ReportSpec, SweepError, SweepSpec, TransferSpec
 from league_ms.sweep.rundirs import DONE_FILE, read_spec
 

@@ -24,7 +24,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
-from league_ms.skills.checkpoint import atomic_write_text
+from league_ms.learning.checkpoint import atomic_write_text
 from league_ms.sweep.config import RunSpec, SweepError
 
 DONE_FILE = "done.json"

@@ -16,7 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from league_ms.config import dump_config
-from league_ms.skills.checkpoint import atomic_write_text
+from league_ms.learning.checkpoint import atomic_write_text
 from league_ms.sweep.backends import Backend, Job, JobResult
 from league_ms.sweep.config import RunSpec, SweepSpec, expand
 from league_ms.sweep.rundirs import prepare_run, resolve_config, run_status

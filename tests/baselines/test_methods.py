@@ -25,8 +25,8 @@ from league_ms.league.commands import TrainConfig, train_main
 from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
 from league_ms.league.execution import ExecutionConfig
 from league_ms.league.runs import RunDir
+from league_ms.learning.sac import SACConfig
 from league_ms.methods import METHODS, method_runner
-from league_ms.skills.sac import SACConfig
 
 TINY = LeagueConfig(
     task="StackAtTarget-v0",

@@ -32,7 +32,7 @@ def env():
 def _scripted_steps(env, op, n: int) -> dict:
     """Run op's scripted skill for n steps; returns the last info."""
     u = env.unwrapped
-    skill = u.scripted_skills()[op.name]
+    skill = u.waypoint_controllers()[op.name]
     skill.reset()
     args = u.operator_args(op)
     info = {}
@@ -116,7 +116,7 @@ def test_reward_is_one_exactly_when_effects_hold(env) -> None:
     u = env.unwrapped
     env.reset(seed=0, options={"blocking": False})
     pick = u.oracle_plan(0)[0]
-    skill = u.scripted_skills()[pick.name]
+    skill = u.waypoint_controllers()[pick.name]
     skill.reset()
     args = u.operator_args(pick)
     seen_done = False

@@ -173,7 +173,7 @@ def test_the_primitive_of_a_batched_reset_ends_where_a_solo_one_does(place_pool)
 
 
 def test_sac_learns_only_from_policy_steps(place_pool) -> None:
-    from league_ms.skills.sac import SACConfig, train_sac
+    from league_ms.learning.sac import SACConfig, train_sac
 
     runs = {}
     for cap in (0, 1):

@@ -18,9 +18,9 @@ from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
 from league_ms.league.curriculum import run_curriculum
 from league_ms.league.execution import ExecutionConfig
 from league_ms.league.runs import RunDir
-from league_ms.skills.checkpoint import CheckpointError
-from league_ms.skills.library import SkillLibrary
-from league_ms.skills.sac import SACConfig
+from league_ms.learning.checkpoint import CheckpointError
+from league_ms.learning.library import SkillLibrary
+from league_ms.learning.sac import SACConfig
 
 TINY = LeagueConfig(
     task="StackAtTarget-v0",

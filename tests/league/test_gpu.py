@@ -105,7 +105,7 @@ def test_a_curriculum_round_at_n16_does_not_leak_gpu_memory(tmp_path) -> None:
     from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
     from league_ms.league.curriculum import run_curriculum
     from league_ms.league.runs import RunDir
-    from league_ms.skills.sac import SACConfig
+    from league_ms.learning.sac import SACConfig
 
     base = LeagueConfig(
         task="StackAtTarget-v0",

@@ -11,7 +11,7 @@ from league_ms.config import ConfigError, dump_config, load_config
 from league_ms.league.commands import RESUME_SAFE, TrainConfig, _resume_changes
 from league_ms.league.config import LeagueConfig
 from league_ms.league.runs import RunDir
-from league_ms.skills.checkpoint import atomic_write_text
+from league_ms.learning.checkpoint import atomic_write_text
 
 
 def _run(tmp_path, cfg: LeagueConfig | None = None) -> RunDir:

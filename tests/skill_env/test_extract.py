@@ -6,7 +6,7 @@ import torch
 
 from league_ms.envs.extract import ROBOT_SEGMENTS, SkillObservation
 from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
-from league_ms.skills.layout import ObservationLayout
+from league_ms.learning.layout import ObservationLayout
 from tests.skill_env.conftest import row_of
 
 

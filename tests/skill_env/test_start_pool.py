@@ -16,7 +16,7 @@ from league_ms.envs.start_pool import (
     StartStatePool,
     collect_start_states,
 )
-from league_ms.skills.checkpoint import CheckpointError, save_checkpoint
+from league_ms.learning.checkpoint import CheckpointError, save_checkpoint
 
 
 def test_collected_states_satisfy_the_preconditions_of_their_binding(task_env, pick_pool):

@@ -6,8 +6,8 @@ import torch
 
 from league_ms.envs.factory import SkillEnvSpec, make_skill_vec_env
 from league_ms.envs.skill_env import SkillEnv, SkillEnvConfig
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.vec_env import BatchedEnv
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.vec_env import BatchedEnv
 
 
 def test_skill_env_is_a_batched_env_and_tags_instances(task_env, approached_pool):

@@ -132,7 +132,7 @@ def test_same_seed_same_episode(env) -> None:
     runs = []
     for _ in range(2):
         env.reset(seed=8)
-        pull = u.scripted_skills()["Pull"]
+        pull = u.waypoint_controllers()["Pull"]
         args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet)"))]
         for _ in range(30):
             env.step(pull.act(args))

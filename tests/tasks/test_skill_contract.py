@@ -21,8 +21,8 @@ from league_ms.envs.articulated import (
 )
 from league_ms.envs.base import TaskEnvConfig, load_task_symbols
 from league_ms.envs.extract import SkillObservation
-from league_ms.skills.library import ObservationLayoutMismatchError, SkillLibrary
-from league_ms.skills.sac import SAC, SACConfig
+from league_ms.learning.library import ObservationLayoutMismatchError, SkillLibrary
+from league_ms.learning.sac import SAC, SACConfig
 from tasks.make_coffee import PDDL_DIR as MAKE_COFFEE_DIR
 from tasks.stow_hammer import PDDL_DIR as STOW_HAMMER_DIR
 from tasks.stow_object import PDDL_DIR as STOW_OBJECT_DIR
@@ -167,7 +167,7 @@ def test_one_scripted_pull_earns_the_same_rewards_in_both_tasks(pair) -> None:
     traces = []
     for env, text in ((sh, "Pull(cabinet0)"), (mc, "Pull(cabinet)")):
         u = env.unwrapped
-        skill = u.scripted_skills()["Pull"]
+        skill = u.waypoint_controllers()["Pull"]
         ids = u.ground_operator_ids(op_of(u, text))
         args = u.op_tables.args[ids]
         rewards = []

@@ -148,7 +148,7 @@ def test_an_open_drawer_blocks_the_other_physically(env, first: int, second: int
     result = execute_plan(env, [ground(u, f"Pull(cabinet{first})")], horizon=150)
     assert bool(result.outcomes[0].effects_held.all())
     # the symbolic precondition forbids it; try anyway with the scripted Pull on the other one
-    pull = u.scripted_skills()["Pull"]
+    pull = u.waypoint_controllers()["Pull"]
     pull.reset()
     args = u.op_tables.args[u.ground_operator_ids(ground(u, f"Pull(cabinet{second})"))]
     longest = 0.0
@@ -205,7 +205,7 @@ def test_rewards_stay_in_unit_interval_and_are_one_exactly_at_the_effects(env) -
 def test_save_restore_carries_joint_states(env) -> None:
     u = env.unwrapped
     env.reset(seed=3)
-    pull = u.scripted_skills()["Pull"]
+    pull = u.waypoint_controllers()["Pull"]
     pull.reset()
     args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet1)"))]
     for _ in range(35):  # mid-pull: hand on the handle, drawer moving
@@ -239,7 +239,7 @@ def test_same_seed_same_episode(env) -> None:
     runs = []
     for _ in range(2):
         env.reset(seed=11)
-        pull = u.scripted_skills()["Pull"]
+        pull = u.waypoint_controllers()["Pull"]
         args = u.op_tables.args[u.ground_operator_ids(ground(u, "Pull(cabinet0)"))]
         for _ in range(30):
             env.step(pull.act(args))

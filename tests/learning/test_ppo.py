@@ -5,10 +5,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
-from league_ms.skills.evaluate import evaluate_policy
-from league_ms.skills.ppo import PPO, PPOConfig, compute_gae, train_ppo
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.checkpoint import load_checkpoint, save_checkpoint
+from league_ms.learning.evaluate import evaluate_policy
+from league_ms.learning.ppo import PPO, PPOConfig, compute_gae, train_ppo
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
 
 # Small, fast setting: 64 toy envs x 30-step rollouts; solves PointReach-2D in ~200k steps.
 FAST = PPOConfig(

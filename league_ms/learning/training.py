@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-from league_ms.skills.vec_env import BatchedEnv
+from league_ms.learning.vec_env import BatchedEnv
 
 
 class TrainingError(RuntimeError):

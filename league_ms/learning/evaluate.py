@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
-from league_ms.skills.vec_env import BatchedEnv
+from league_ms.learning.vec_env import BatchedEnv
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ import torch
 from torch import nn
 
 from league_ms.config import check_fields
-from league_ms.skills.networks import DiagGaussianActor, RunningMeanStd, ValueNet
-from league_ms.skills.training import (
+from league_ms.learning.networks import DiagGaussianActor, RunningMeanStd, ValueNet
+from league_ms.learning.training import (
     EpisodeTracker,
     ProgressCallback,
     TrainingError,
@@ -32,7 +32,7 @@ from league_ms.skills.training import (
     progress_bar,
     progress_report,
 )
-from league_ms.skills.vec_env import BatchedEnv, scale_action
+from league_ms.learning.vec_env import BatchedEnv, scale_action
 
 
 @dataclass

@@ -6,7 +6,7 @@ import torch
 from torch import distributions as D
 from torch.nn import functional as F
 
-from league_ms.skills.networks import (
+from league_ms.learning.networks import (
     DiagGaussianActor,
     EnsembleMLP,
     QEnsemble,

@@ -32,16 +32,16 @@ from typing import Any
 import torch
 
 import league_ms
-from league_ms.skills.checkpoint import (
+from league_ms.learning.checkpoint import (
     atomic_write_text,
     inspect_checkpoint,
     load_checkpoint,
     save_checkpoint,
 )
-from league_ms.skills.layout import LayoutError, ObservationLayout
-from league_ms.skills.ppo import PPO, PPOConfig
-from league_ms.skills.sac import SAC, SACConfig
-from league_ms.skills.training import config_dict
+from league_ms.learning.layout import LayoutError, ObservationLayout
+from league_ms.learning.ppo import PPO, PPOConfig
+from league_ms.learning.sac import SAC, SACConfig
+from league_ms.learning.training import config_dict
 from league_ms.symbolic.structs import LiftedOperator
 
 MANIFEST_VERSION = 1

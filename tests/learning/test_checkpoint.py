@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from league_ms.skills.checkpoint import (
+from league_ms.learning.checkpoint import (
     MAGIC,
     CheckpointCorruptError,
     CheckpointError,
@@ -105,7 +105,7 @@ def test_payload_with_arbitrary_objects_is_not_unpickled(tmp_path: Path) -> None
 
 # ------------------------------------------------ header fields and file modes (issue 17)
 def test_header_fields_travel_with_the_file_and_cannot_replace_the_formats(tmp_path: Path):
-    from league_ms.skills.checkpoint import inspect_checkpoint
+    from league_ms.learning.checkpoint import inspect_checkpoint
 
     path = save_checkpoint(tmp_path / "w.ckpt", _payload(), "skill-weights", {"operator": "Pick"})
     header, digest = inspect_checkpoint(path)
@@ -123,7 +123,7 @@ def test_atomic_writes_honour_the_umask(tmp_path: Path, umask: int, mode: int) -
     """mkstemp makes 0600 files whatever the umask; a shared skill library must be readable."""
     import os
 
-    from league_ms.skills.checkpoint import atomic_write_text
+    from league_ms.learning.checkpoint import atomic_write_text
 
     old = os.umask(umask)
     try:

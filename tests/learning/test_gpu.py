@@ -5,13 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from league_ms.skills.evaluate import evaluate_policy
-from league_ms.skills.ppo import PPO, train_ppo
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
-from tests.skills.test_ppo import FAST as PPO_FAST
-from tests.skills.test_sac import FAST as SAC_FAST
+from league_ms.learning.evaluate import evaluate_policy
+from league_ms.learning.ppo import PPO, train_ppo
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
+from tests.learning.test_ppo import FAST as PPO_FAST
+from tests.learning.test_sac import FAST as SAC_FAST
 
 pytestmark = pytest.mark.gpu
 
@@ -48,7 +48,7 @@ def test_cpu_buffer_feeds_a_cuda_learner() -> None:
 
 def test_sac_on_a_maniskill_gpu_vector_env() -> None:
     pytest.importorskip("mani_skill.envs")
-    from league_ms.skills.vec_env import make_maniskill_vector_env
+    from league_ms.learning.vec_env import make_maniskill_vector_env
 
     env = make_maniskill_vector_env(
         "PickCube-v1",

@@ -5,12 +5,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
-from league_ms.skills.evaluate import evaluate_policy
-from league_ms.skills.replay_buffer import ReplayBuffer
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
-from league_ms.skills.training import TrainingError
+from league_ms.learning.checkpoint import load_checkpoint, save_checkpoint
+from league_ms.learning.evaluate import evaluate_policy
+from league_ms.learning.replay_buffer import ReplayBuffer
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.training import TrainingError
 
 # Small, fast setting: solves PointReach-2D in ~3k updates (a few seconds on one core).
 FAST = SACConfig(

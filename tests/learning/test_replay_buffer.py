@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from league_ms.skills.checkpoint import load_checkpoint, save_checkpoint
-from league_ms.skills.replay_buffer import OperatorBuffers, ReplayBuffer, ReplayBufferError
+from league_ms.learning.checkpoint import load_checkpoint, save_checkpoint
+from league_ms.learning.replay_buffer import OperatorBuffers, ReplayBuffer, ReplayBufferError
 from league_ms.symbolic.structs import (
     LiftedAtom,
     LiftedOperator,

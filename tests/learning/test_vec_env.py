@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.toy_envs import PointReachConfig, PointReachGym
-from league_ms.skills.vec_env import (
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.toy_envs import PointReachConfig, PointReachGym
+from league_ms.learning.vec_env import (
     BatchedEnv,
     GymVectorAdapter,
     ManiSkillVectorAdapter,

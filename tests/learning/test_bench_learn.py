@@ -12,7 +12,7 @@ from league_ms.bench.learn import (
     plot_curves,
     time_to_success,
 )
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
 
 
 def test_bench_learn_main_measures_both_learners_and_writes_outputs(tmp_path: Path) -> None:

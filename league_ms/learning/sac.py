@@ -26,9 +26,9 @@ from typing import Any
 import torch
 
 from league_ms.config import check_fields
-from league_ms.skills.networks import QEnsemble, TanhGaussianActor
-from league_ms.skills.replay_buffer import ReplayBatch, ReplayBuffer
-from league_ms.skills.training import (
+from league_ms.learning.networks import QEnsemble, TanhGaussianActor
+from league_ms.learning.replay_buffer import ReplayBatch, ReplayBuffer
+from league_ms.learning.training import (
     EpisodeTracker,
     ProgressCallback,
     TrainingError,
@@ -38,7 +38,7 @@ from league_ms.skills.training import (
     progress_bar,
     progress_report,
 )
-from league_ms.skills.vec_env import BatchedEnv, scale_action
+from league_ms.learning.vec_env import BatchedEnv, scale_action
 
 
 @dataclass

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from league_ms.skills.vec_env import StepResult
+from league_ms.learning.vec_env import StepResult
 
 
 @dataclass

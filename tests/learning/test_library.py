@@ -7,17 +7,17 @@ import pytest
 import torch
 
 import league_ms
-from league_ms.skills.checkpoint import CheckpointCorruptError
-from league_ms.skills.layout import LayoutError, ObservationLayout
-from league_ms.skills.library import (
+from league_ms.learning.checkpoint import CheckpointCorruptError
+from league_ms.learning.layout import LayoutError, ObservationLayout
+from league_ms.learning.library import (
     ObservationLayoutMismatchError,
     SkillLibrary,
     SkillLibraryError,
     SkillNotFoundError,
 )
-from league_ms.skills.ppo import PPO, PPOConfig, train_ppo
-from league_ms.skills.sac import SAC, SACConfig, train_sac
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.ppo import PPO, PPOConfig, train_ppo
+from league_ms.learning.sac import SAC, SACConfig, train_sac
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
 from league_ms.symbolic.structs import LiftedAtom, LiftedOperator, Predicate, Type, Variable
 
 PEG = Type("peg")
@@ -166,7 +166,7 @@ def _two_skills(tmp_path: Path) -> SkillLibrary:
 def test_manifest_records_the_weights_sha256_and_the_header_repeats_the_skill(tmp_path):
     import hashlib
 
-    from league_ms.skills.checkpoint import read_header
+    from league_ms.learning.checkpoint import read_header
 
     lib = _two_skills(tmp_path)
     m = lib.manifest("Pick")

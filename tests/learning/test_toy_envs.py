@@ -2,9 +2,9 @@ from __future__ import annotations
 
 import torch
 
-from league_ms.skills.evaluate import evaluate_policy
-from league_ms.skills.toy_envs import PointReach, PointReachConfig
-from league_ms.skills.vec_env import BatchedEnv, StatefulEnv
+from league_ms.learning.evaluate import evaluate_policy
+from league_ms.learning.toy_envs import PointReach, PointReachConfig
+from league_ms.learning.vec_env import BatchedEnv, StatefulEnv
 
 
 def test_point_reach_follows_the_batched_env_contract() -> None:

@@ -1,5 +1,0 @@
-"""Skill learning: SAC and PPO over batched envs, per-operator replay buffers, skill library.
-
-Import from the submodules (`league_ms.skills.sac`, `.ppo`, `.library`, ...); this package
-module stays import-light so that `league_ms.skills.checkpoint` does not pull in the learners.
-"""
