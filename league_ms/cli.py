@@ -21,7 +21,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "plan": ("league_ms.cli", "PlanConfig", "plan_main", "plan a PDDL problem and print the plan"),
     "tasks": ("league_ms.league.commands", "TasksConfig", "tasks_main", "registered tasks"),
     "train": (
-        "league_ms.league.commands",
+        "league_ms.league.train_command",
         "TrainConfig",
         "train_main",
         "train skills (LEAGUE or a baseline)",

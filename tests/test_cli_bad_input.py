@@ -18,9 +18,10 @@ import pytest
 from league_ms import cli
 from league_ms.cli import main
 from league_ms.config import ConfigError, dump_config, load_config
-from league_ms.league.commands import RESUME_SAFE, load_league_config
+from league_ms.league.commands import load_league_config
 from league_ms.league.config import LeagueConfig
 from league_ms.league.runs import RunDir
+from league_ms.league.train_command import RESUME_SAFE
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "skills" / "stack_at_target"

@@ -21,10 +21,10 @@ from league_ms.baselines.config import (
 )
 from league_ms.baselines.evaluation import EvaluationError, evaluate_run, evaluator
 from league_ms.config import dump_config
-from league_ms.league.commands import TrainConfig, train_main
 from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
 from league_ms.league.execution import ExecutionConfig
 from league_ms.league.runs import RunDir
+from league_ms.league.train_command import TrainConfig, train_main
 from league_ms.learning.sac import SACConfig
 from league_ms.methods import METHODS, method_runner
 

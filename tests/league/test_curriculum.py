@@ -13,11 +13,12 @@ from dataclasses import replace
 import pytest
 
 from league_ms.config import ConfigError, dump_config, load_config
-from league_ms.league.commands import TrainConfig, load_league_config, train_main
+from league_ms.league.commands import load_league_config
 from league_ms.league.config import CurriculumConfig, EvalConfig, LeagueConfig
 from league_ms.league.curriculum import run_curriculum
 from league_ms.league.execution import ExecutionConfig
 from league_ms.league.runs import RunDir
+from league_ms.league.train_command import TrainConfig, train_main
 from league_ms.learning.checkpoint import CheckpointError
 from league_ms.learning.library import SkillLibrary
 from league_ms.learning.sac import SACConfig

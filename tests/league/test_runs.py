@@ -8,9 +8,9 @@ import json
 import pytest
 
 from league_ms.config import ConfigError, dump_config, load_config
-from league_ms.league.commands import RESUME_SAFE, TrainConfig, _resume_changes
 from league_ms.league.config import LeagueConfig
 from league_ms.league.runs import RunDir
+from league_ms.league.train_command import RESUME_SAFE, TrainConfig, _resume_changes
 from league_ms.learning.checkpoint import atomic_write_text
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import pytest
 
-from league_ms.league.commands import TrainConfig, train_main
 from league_ms.league.runs import RunDir
+from league_ms.league.train_command import TrainConfig, train_main
 
 BUDGET = 30_000
 
