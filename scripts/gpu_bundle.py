@@ -581,6 +581,63 @@ def git_describe() -> dict[str, object]:
     return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain"))}
 
 
+def _wheel_entries(
+    sources: dict[str, Path], versions: dict[str, str], stage: Path, cache: Path, preset: int
+) -> list[dict]:
+    """Every wheel repacked (trimmed where KEEP_RULES say), xz-compressed into the stage."""
+    entries = []
+    with tempfile.TemporaryDirectory(prefix="gpu_bundle_repack.") as tmp:
+        for name, src in sorted(sources.items()):
+            keep = None
+            if name in KEEP_RULES:
+                with zipfile.ZipFile(src) as z:
+                    names = z.namelist()
+                    keep = KEEP_RULES[name](names, z.read)
+            rp = repack_wheel(src, Path(tmp, src.name), keep, note=BUNDLED[name])
+            xz_path = stage / "wheels" / (src.name + ".xz")
+            reused = xz_file(rp.path, xz_path, preset, cache / "xz")
+            how = "reused" if reused else f"xz -{preset}"
+            say(f"{how} {src.name}" + (" (trimmed)" if keep else ""))
+            entries.append(
+                {
+                    "path": f"wheels/{xz_path.name}",
+                    "kind": "wheel",
+                    "package": name,
+                    "version": versions[name],
+                    "why": BUNDLED[name],
+                    "bytes": xz_path.stat().st_size,
+                    "sha256": sha256_file(xz_path),
+                    "wheel": src.name,
+                    "wheel_bytes": rp.path.stat().st_size,
+                    "wheel_sha256": sha256_file(rp.path),
+                    "index_wheel_bytes": src.stat().st_size,
+                    "files": rp.files,
+                    "trimmed_files": len(rp.dropped),
+                    "trimmed_bytes": rp.dropped_bytes,
+                }
+            )
+    return entries
+
+
+def _deb_entries(stage: Path) -> list[dict]:
+    """The Vulkan/GL loader and libX11 .debs, downloaded into the stage."""
+    entries = []
+    for group, packages in (("vulkan", VULKAN_DEBS), ("x11", X11_DEBS)):
+        say(f"apt-get download {' '.join(packages)}")
+        for deb in apt_download(packages, stage / "debs" / group):
+            entries.append(
+                {
+                    "path": f"debs/{group}/{deb.name}",
+                    "kind": f"deb-{group}",
+                    "package": deb.name.split("_", 1)[0],
+                    "version": deb.name.split("_")[1].replace("%3a", ":"),
+                    "bytes": deb.stat().st_size,
+                    "sha256": sha256_file(deb),
+                }
+            )
+    return entries
+
+
 def build(args: argparse.Namespace) -> dict:
     t0 = time.time()
     out: Path = args.out.resolve()
@@ -617,51 +674,9 @@ def build(args: argparse.Namespace) -> dict:
     if classes.version_conflicts:
         raise BundleError("version conflicts:\n  " + "\n  ".join(classes.version_conflicts))
 
-    entries = []
-    with tempfile.TemporaryDirectory(prefix="gpu_bundle_repack.") as tmp:
-        for name, src in sorted(sources.items()):
-            keep = None
-            if name in KEEP_RULES:
-                with zipfile.ZipFile(src) as z:
-                    names = z.namelist()
-                    keep = KEEP_RULES[name](names, z.read)
-            rp = repack_wheel(src, Path(tmp, src.name), keep, note=BUNDLED[name])
-            xz_path = stage / "wheels" / (src.name + ".xz")
-            reused = xz_file(rp.path, xz_path, args.xz_preset, cache / "xz")
-            how = "reused" if reused else f"xz -{args.xz_preset}"
-            say(f"{how} {src.name}" + (" (trimmed)" if keep else ""))
-            entries.append(
-                {
-                    "path": f"wheels/{xz_path.name}",
-                    "kind": "wheel",
-                    "package": name,
-                    "version": versions[name],
-                    "why": BUNDLED[name],
-                    "bytes": xz_path.stat().st_size,
-                    "sha256": sha256_file(xz_path),
-                    "wheel": src.name,
-                    "wheel_bytes": rp.path.stat().st_size,
-                    "wheel_sha256": sha256_file(rp.path),
-                    "index_wheel_bytes": src.stat().st_size,
-                    "files": rp.files,
-                    "trimmed_files": len(rp.dropped),
-                    "trimmed_bytes": rp.dropped_bytes,
-                }
-            )
+    entries = _wheel_entries(sources, versions, stage, cache, args.xz_preset)
     if not args.no_debs:
-        for group, packages in (("vulkan", VULKAN_DEBS), ("x11", X11_DEBS)):
-            say(f"apt-get download {' '.join(packages)}")
-            for deb in apt_download(packages, stage / "debs" / group):
-                entries.append(
-                    {
-                        "path": f"debs/{group}/{deb.name}",
-                        "kind": f"deb-{group}",
-                        "package": deb.name.split("_", 1)[0],
-                        "version": deb.name.split("_")[1].replace("%3a", ":"),
-                        "bytes": deb.stat().st_size,
-                        "sha256": sha256_file(deb),
-                    }
-                )
+        entries += _deb_entries(stage)
     manifest = {
         "format": FORMAT,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
