@@ -39,6 +39,7 @@ __all__ = [
 ]
 
 # Planner entry points (appended): PDDL I/O and search, pure Python like the rest.
+from league_ms.symbolic.limits import PlanningFailure, PlanningTimeout
 from league_ms.symbolic.pddl import (
     Domain,
     PDDLError,
@@ -50,13 +51,8 @@ from league_ms.symbolic.pddl import (
     write_domain,
     write_problem,
 )
-from league_ms.symbolic.search import (
-    PlanningFailure,
-    PlanningTimeout,
-    SearchResult,
-    SearchTask,
-    plan_task,
-)
+from league_ms.symbolic.search import SearchResult, plan_task
+from league_ms.symbolic.search_task import SearchTask
 from league_ms.symbolic.validate import Validation, read_plan, validate_plan
 
 __all__ += [

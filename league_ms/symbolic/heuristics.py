@@ -25,7 +25,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from league_ms.symbolic.search import SearchTask
+    from league_ms.symbolic.search_task import SearchTask
 
 INF = math.inf
 
@@ -39,8 +39,8 @@ HeuristicFactory = Callable[["SearchTask"], StateHeuristic]
 def h_max(task: SearchTask) -> StateHeuristic:
     """h_max with unit costs = the first relaxed planning-graph layer that contains the goal.
 
-    Layers are computed with whole-state bitmask tests (one `&` per operator and layer), which
-    is several times faster in Python than a per-atom Dijkstra.
+    Layers are computed with whole-state bitmask tests rather than a per-atom Dijkstra, so a
+    layer costs one Python-level `&` per operator.
     """
     pre, add, goal = task.pre, task.add, task.goal
     all_ops = tuple(range(len(pre)))
