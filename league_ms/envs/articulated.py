@@ -29,6 +29,7 @@ from league_ms.envs.base import (
 from league_ms.envs.geometry import (
     body_z_axis,
     from_local,
+    local_x_axis,
     reduce_angle,
     to_local,
     wrap_angle,
@@ -43,6 +44,12 @@ from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal
 HANDLE_GRIP = 0.0
 """Gripper command at a handle: half open (3 cm between the fingers), because the bar stands
 only 3 cm off the drawer front and another drawer's handle can be a few centimetres away."""
+
+DEPART_RADIUS = 0.06
+"""A transition primitive whose TCP is this close (m) to a handle bar (along the pull axis and
+vertically) rises out along the pull axis (`ArticulatedTaskEnv.departure`)."""
+DEPART_CLEARANCE = 0.03
+"""...or this far (m) past either end of the bar: the fingers' half width and a margin."""
 
 # --------------------------------------------------------------------------------------------
 # The skill contract shared by the drawer tasks (docs/skill_contract.md)
@@ -433,6 +440,33 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         tcp_yaw = yaw_of(s.tcp[:, 3:])
         turn = wrap_angle(wrist_neutral_yaw(tcp_yaw + turn, math.pi, rest) - tcp_yaw)
         return carry_goal(s.tcp, obj, rest, height, turn=turn)
+
+    def departure(self, s: StepState) -> torch.Tensor:
+        """[N, 3] unit direction (base frame) a transition primitive's rise also moves along:
+        out along the pull axis of a handle bar the TCP is at (within DEPART_RADIUS of it along
+        that axis and vertically, within the bar's length), while that drawer is not Closed;
+        zero elsewhere.
+
+        Why: a Pull can end with the fingers under the bar (a learned one 1 cm over the table),
+        and rising straight up from there dragged the drawer 1-2 cm closed, below
+        `open_extension`: the next skill lost Open(c) before it acted and never passed full
+        verification. Out along the pull axis the fingers can only open the drawer further,
+        up to its travel; a Closed drawer (after a Push) is left alone."""
+        handles = s.pose[:, self._c_ids]  # [N, C, 7]: handle frames, x = pull axis, y = bar
+        local = to_local(handles, s.tcp[:, None, :3])
+        half = self.config.cabinet.handle_length / 2 + DEPART_CLEARANCE
+        at_bar = (
+            (local[..., 0].abs() < DEPART_RADIUS)
+            & (local[..., 2].abs() < DEPART_RADIUS)
+            & (local[..., 1].abs() < half)
+            & (s.extra["ext"] > self.config.closed_extension)
+        )
+        rows = torch.arange(handles.shape[0], device=handles.device)
+        k = at_bar.float().argmax(dim=-1)
+        out = local_x_axis(handles[rows, k, 3:]).clone()
+        out[:, 2] = 0.0
+        out = out / out.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+        return torch.where(at_bar.any(dim=-1)[:, None], out, torch.zeros_like(out))
 
     def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         handle = s.take(s.pose, args[:, :1])[:, 0]

@@ -25,7 +25,13 @@ import torch
 
 from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
-from league_ms.envs.primitives import PrimitiveStats, ScriptedPrimitive, _args, run_to_end
+from league_ms.envs.primitives import (
+    PrimitiveStats,
+    ScriptedPrimitive,
+    _args,
+    departure,
+    run_to_end,
+)
 from league_ms.envs.transitions import SAFE_HEIGHT, TransitionGoal
 
 LIFT = 0.05
@@ -187,6 +193,9 @@ class MotionPrimitive:
             opening = torch.as_tensor(prep & self._still_opening(r), device=dev)
             lifting = torch.as_tensor(prep & ~self._still_opening(r) & r.lift, device=dev)
             action[:, 2] = torch.where(lifting, 0.25, 0.0)  # 2.5 cm per step at most
+            if lifting.any():  # and out, off a handle bar it may be under
+                away = departure(env)[:, :2]
+                action[:, :2] = torch.where(lifting[:, None], 0.25 * away, action[:, :2])
             if not self._carry(env):
                 grip = torch.as_tensor(r.grip, dtype=torch.float32, device=dev)
                 action[:, 4] = torch.where(opening | lifting, grip, action[:, 4])

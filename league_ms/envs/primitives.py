@@ -91,6 +91,15 @@ def run_to_end(primitive: Any, env: Any, op_ids: torch.Tensor, mask: torch.Tenso
 # Scripted: waypoints on the 5-DoF controller
 
 
+def departure(env: Any, s: Any = None) -> torch.Tensor:
+    """[N, 3] direction a primitive's first rise also moves along: the task's `departure(s)`
+    (off a handle bar the TCP may be under, in the drawer tasks), zero where it has none."""
+    s = s if s is not None else env.step_state()
+    if not hasattr(env, "departure"):
+        return torch.zeros_like(s.tcp[:, :3])
+    return env.departure(s)
+
+
 class _GoalWaypoints(WaypointController):
     """Rise to the transit height, move over the goal, descend onto it, hold (phase 3)."""
 
@@ -108,6 +117,7 @@ class _GoalWaypoints(WaypointController):
             transit = torch.full_like(g.tcp_yaw, c.safe_height)
         rise = self._hold(s).clone()
         rise[:, 2] = torch.maximum(rise[:, 2], transit)
+        rise[:, :2] += 2 * c.max_step * departure(self.env, s)[:, :2]  # re-read every step
         high = g.tcp_pos.clone()
         high[:, 2] = torch.maximum(high[:, 2], transit)
         _, ctrl_yaw = self.controller_target()

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import gymnasium as gym
 import pytest
 import torch
 
 import tasks  # noqa: F401  (registers the envs)
+from league_ms.envs.geometry import quat_apply
+from league_ms.envs.primitives import make_primitive
 from league_ms.envs.scripted import execute_plan
 from league_ms.symbolic.structs import GroundOperator
 from tests.tasks.helpers import assert_rises_to_one
@@ -316,3 +321,66 @@ def test_graspables_are_built_clear_of_both_cabinets() -> None:
             gap_x = abs(x - pose.p[0]) - ex - half_len
             gap_y = abs(y - pose.p[1]) - ey - cfg.hammer.head_half[1]
             assert max(gap_x, gap_y) > 0.0, (k, name, gap_x, gap_y)
+
+
+def _under_the_bar_after_a_pull(env) -> float:
+    """A scripted Pull of cabinet0, then the open gripper lowered to 1 cm over the table at the
+    handle (where a learned Pull ends, its fingers under the bar); the drawer's extension."""
+    u = env.unwrapped
+    env.reset(seed=3)
+    result = execute_plan(env, [ground(u, "Pull(cabinet0)")], horizon=150)
+    assert bool(result.outcomes[0].effects_held.all())
+    for _ in range(12):
+        s = u.step_state()
+        down = torch.zeros(1, 5)
+        down[:, 2] = ((0.01 - s.tcp[:, 2]) / 0.1).clamp(-0.25, 0.25)
+        down[:, 4] = 1.0
+        env.step(down)
+    return float(u.extensions()[0, 0])
+
+
+def test_departure_points_out_along_the_pull_axis_at_an_unclosed_drawer_only(env) -> None:
+    u = env.unwrapped
+    _under_the_bar_after_a_pull(env)
+    s = u.step_state()
+    pull = quat_apply(s.pose[:, u.object_index["cabinet0"], 3:], torch.tensor([[1.0, 0, 0]]))
+    assert torch.allclose(u.departure(s)[:, :2], pull[:, :2] / pull[:, :2].norm(), atol=1e-5)
+    assert float(u.departure(s)[0, 2]) == 0.0
+    closed = s.extra["ext"].clone()
+    closed[:, 0] = 0.0  # the same pose at a Closed drawer (after a Push): left alone
+    at_closed = dataclasses.replace(s, extra={**s.extra, "ext": closed})
+    assert torch.equal(u.departure(at_closed), torch.zeros(1, 3))
+    env.reset(seed=3)  # the TCP far from both handles
+    assert torch.equal(u.departure(u.step_state()), torch.zeros(1, 3))
+
+
+@pytest.mark.parametrize("mode", ["scripted", "motion"])
+def test_the_next_primitive_does_not_push_an_opened_drawer_back(env, mode: str) -> None:
+    """Rising from under the bar dragged the drawer 1-2 cm closed (a learned Pull's end: the
+    next skill lost Open(cabinet0) before it acted); the primitive now rises out along the pull
+    axis, which can only open the drawer further."""
+    u = env.unwrapped
+    before = _under_the_bar_after_a_pull(env)
+    pick = u.ground_operator_ids(ground(u, "Pick(hammer0)"))
+    reached = make_primitive(u, "Pick", mode)(u, pick, torch.ones(1, dtype=torch.bool))
+    assert bool(reached.all())
+    assert float(u.extensions()[0, 0]) >= before - 0.002
+
+
+AFTER_LEARNED_PULL = Path(__file__).parent / "data" / "stow_hammer_after_learned_pull.pt"
+"""Two simulator states at the start of Pick(hammer0), right after a learned Pull(cabinet0)
+of a training run (its fingers 2 cm under the bar, the drawer just past open_extension)."""
+
+
+@pytest.mark.parametrize("mode", ["scripted", "motion"])
+@pytest.mark.parametrize("row", [0, 1])
+def test_pick_primitive_after_a_learned_pull_keeps_the_drawer_open(env, mode, row) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.set_state_dict(torch.load(AFTER_LEARNED_PULL, weights_only=False)[row])
+    assert "Open(cabinet0)" in {str(a) for a in u.symbolic_state(0)}
+    pick = u.ground_operator_ids(ground(u, "Pick(hammer0)"))
+    reached = make_primitive(u, "Pick", mode)(u, pick, torch.ones(1, dtype=torch.bool))
+    assert bool(reached.all())
+    atoms = {str(a) for a in u.symbolic_state(0)}
+    assert "Open(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
