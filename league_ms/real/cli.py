@@ -59,6 +59,8 @@ class RealConfig:
     """skill horizon H (default: the task's league config)"""
     time_scale: float = 2.0
     """execute trajectories this many times slower than simulated"""
+    max_stretch: float = 4.0
+    """slow the parts the robot's limits refuse down by at most this much more"""
     robot_ip: str | None = None
     """Franka controller address (needed without --dry-run for camera sources)"""
     supersample: int = 2
@@ -142,6 +144,7 @@ class RealSession:
             frames=cfg.frames,
             execution=execution,
             time_scale=cfg.time_scale,
+            max_stretch=cfg.max_stretch,
             out_dir=self.out_dir,
         )
         self.perceiver = Perceiver(self.perception)

@@ -117,7 +117,8 @@ class FrankaRobot:
         self, trajectory: JointTrajectory, start: int, stop: int, q0: ArrayLike
     ) -> tuple[Any, JointTrajectory]:
         """Samples start..stop as `_stream` sends them: a clamped C2 spline whose first knot is
-        the measured joints `q0`, and that spline sampled at the controller rate (the commands)."""
+        the measured joints `q0` (its time 0 is the segment's start), and that spline sampled at
+        the controller rate (the commands), timed on the trajectory's clock."""
         from scipy.interpolate import CubicSpline
 
         t = trajectory.t[start : stop + 1] - trajectory.t[start]
@@ -130,7 +131,8 @@ class FrankaRobot:
         # the gripper does not move inside a segment (split_at_gripper_events): its command is
         # the one in force over the segment
         g = np.full(n + 1, trajectory.gripper_width[stop])
-        return spline, JointTrajectory(np.arange(n + 1) * dt, spline(times), g)
+        t0 = trajectory.t[start]
+        return spline, JointTrajectory(t0 + np.arange(n + 1) * dt, spline(times), g)
 
     def _segments(self, trajectory: JointTrajectory) -> list[_Segment]:
         return split_at_gripper_events(trajectory, self.config.gripper_event_threshold)
@@ -196,7 +198,7 @@ class FrankaRobot:
                 hold.motion_finished = True
                 control.writeOnce(hold)
                 raise
-            duration = float(stream.t[-1])
+            duration = stream.duration
             elapsed, worst = 0.0, 0.0
             while True:
                 state, period = control.readOnce()

@@ -7,9 +7,11 @@
         plan <- SEARCH(parse(synced env), goal)         (re-planned every step)
         run plan[0] in the simulator (approach + skill), recording the joint trajectory
         skill failed in sim?             -> stop, nothing is sent
-        check the trajectory (joint / velocity / workspace limits, start = robot joints)
-        robot.check(trajectory): what the robot will stream, with accelerations and jerks
-        write it (JSON + CSV) and an annotated image; robot.execute(trajectory) open-loop
+        slow it down time_scale times, then fit it to the checks (`league_ms.real.retiming`):
+            the loop's (joint / velocity / workspace limits, start = robot joints) and
+            robot.check (what the robot will stream, with accelerations and jerks); where only
+            velocities, accelerations or jerks are refused, stretch the intervals there, ask again
+        write it (JSON + CSV) and an annotated image; robot.execute(exactly that) open-loop
 
 The next iteration's perception then shows whether the real outcome matched the simulated one
 (`StepRecord.confirmed`). Refusals (a missing object, a limit violation, a robot error, a bad
@@ -37,9 +39,11 @@ from league_ms.real.annotate import write_annotated
 from league_ms.real.bindings import SyncBindings
 from league_ms.real.errors import RealError
 from league_ms.real.limits import TrajectoryLimits, require_within_limits
+from league_ms.real.retiming import Retiming, fit_to_robot
 from league_ms.real.robot import ExecutionReport, RobotInterface
 from league_ms.real.skill_run import SimSkillRunner, SkillRun
 from league_ms.real.sync import SyncConfig, SyncReport, sync
+from league_ms.real.trajectory import JointTrajectory
 from league_ms.symbolic.search import PlanningFailure, PlanningTimeout, plan_task
 from league_ms.symbolic.structs import GroundAtom, GroundOperator
 
@@ -70,6 +74,12 @@ class RealLoopConfig:
     """Execute trajectories this many times slower than simulated. The 5-DoF skills move the
     simulated arm faster than the Panda's joint velocity limits allow, so at 1x the limit check
     refuses them; 2x keeps every joint inside and halves the tracking lag."""
+    max_stretch: float = 4.0
+    """Where the checks still refuse a velocity, acceleration or jerk after `time_scale`, the
+    sample intervals there are slowed down further, by at most this factor; a trajectory that
+    needs more is refused (`league_ms.real.retiming`)."""
+    max_retime_checks: int = 50
+    """How many times the checks may run on one trajectory while it is being slowed down."""
     start_tolerance: float = 0.05
     """Largest distance (rad, any joint) between a trajectory's start and the robot's joints."""
     out_dir: Path | None = None
@@ -80,6 +90,12 @@ class RealLoopConfig:
             raise ValueError(f"RealLoopConfig.max_steps must be >= 1, got {self.max_steps}")
         if not self.time_scale > 0:
             raise ValueError(f"RealLoopConfig.time_scale must be > 0, got {self.time_scale}")
+        if not self.max_stretch >= 1.0:
+            raise ValueError(f"RealLoopConfig.max_stretch must be >= 1, got {self.max_stretch}")
+        if self.max_retime_checks < 1:
+            raise ValueError(
+                f"RealLoopConfig.max_retime_checks must be >= 1, got {self.max_retime_checks}"
+            )
         if self.frames is not None and self.frames < 1:
             raise ValueError(f"RealLoopConfig.frames must be >= 1, got {self.frames}")
 
@@ -94,6 +110,8 @@ class StepRecord:
     sync: SyncReport | None = None
     plan: list[GroundOperator] = field(default_factory=list)
     run: SkillRun | None = None
+    retiming: Retiming | None = None
+    """How the simulated trajectory was slowed down to pass the checks (what was executed)."""
     execution: ExecutionReport | None = None
     trajectory_files: tuple[Path, ...] = ()
     image_file: Path | None = None
@@ -134,6 +152,8 @@ class StepRecord:
                 "steps": self.run.steps,
                 "duration_s": self.run.trajectory.duration,
             }
+        if self.retiming is not None:
+            out["retiming"] = self.retiming.summary()
         if self.execution is not None:
             e = self.execution
             out["execution"] = {
@@ -295,27 +315,38 @@ class RealLoop:
             rec.error = f"{op} failed in the simulator ({rec.run.reason})"
             self._write_image(rec, image, estimate, [*status, rec.error])
             return LoopStatus.SKILL_FAILED
-        traj = rec.run.trajectory
-        if cfg.time_scale != 1.0:
-            traj = traj.retimed(cfg.time_scale)
-        try:
-            require_within_limits(
-                traj, cfg.limits, self.robot.state().q, cfg.start_tolerance, where=str(op)
-            )
+        q_robot = self.robot.state().q
+
+        def checks(traj: JointTrajectory) -> None:
+            require_within_limits(traj, cfg.limits, q_robot, cfg.start_tolerance, where=str(op))
             # what the robot will stream (its first sample replaced by the measured joints, or
             # its controller-rate spline) is checked too, before a file is written; `execute`
             # checks it once more itself
             self.robot.check(traj)
+
+        try:
+            rec.retiming = fit_to_robot(
+                rec.run.trajectory,
+                checks,
+                cfg.time_scale,
+                cfg.max_stretch,
+                cfg.max_retime_checks,
+            )
         except RealError as e:
             self._write_image(rec, image, estimate, [*status, f"REFUSED: {e}"])
             raise
+        traj = rec.retiming.trajectory
         name = _step_name(rec.index, op)
         if cfg.out_dir is not None:
             rec.trajectory_files = (
                 traj.to_json(cfg.out_dir / f"{name}.json"),
                 traj.to_csv(cfg.out_dir / f"{name}.csv"),
             )
-        self._write_image(rec, image, estimate, [*status, f"execute {op}: {len(traj)} samples"])
+        fit = rec.retiming
+        what = f"execute {op}: {len(traj)} samples, {traj.duration:.2f} s"
+        if fit.stretched_intervals:
+            what += f" ({fit.stretched_intervals} intervals up to {fit.max_stretch:.2f}x slower)"
+        self._write_image(rec, image, estimate, [*status, what])
         t0 = time.perf_counter()
         rec.execution = self.robot.execute(traj)
         rec.seconds["execute"] = time.perf_counter() - t0

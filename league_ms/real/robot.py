@@ -80,7 +80,9 @@ class RobotInterface(Protocol):
 
     def check(self, trajectory: JointTrajectory) -> None:
         """Raise (RobotError, TrajectoryLimitError) unless `execute(trajectory)` would stream
-        only samples within the robot's limits; nothing moves."""
+        only samples within the robot's limits; nothing moves. Violations are timed on the
+        trajectory's clock (the loop slows the trajectory down where they happen,
+        `league_ms.real.retiming`)."""
         ...
 
     def execute(self, trajectory: JointTrajectory) -> ExecutionReport: ...

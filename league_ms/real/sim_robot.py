@@ -82,11 +82,14 @@ class SimRobot:
         return dt, trajectory.t[0] + np.minimum(np.arange(1, n + 1) * dt, trajectory.duration)
 
     def stream(self, trajectory: JointTrajectory) -> JointTrajectory:
-        """The targets `execute` sends, one per control step, from the arm's joints now."""
+        """The targets `execute` sends, one per control step, from the arm's joints now, timed
+        as they are sent (a control step each) on the trajectory's clock: a violation's time is
+        the trajectory time it happens at."""
         dt, times = self._times(trajectory)
         q = np.stack([arm_qpos(self.env), *(trajectory.position(t) for t in times)])
         g = [trajectory.gripper_width[0], *(trajectory.gripper_at(t) for t in times)]
-        return JointTrajectory(np.arange(len(q)) * dt, q, g, trajectory.joint_names)
+        t = trajectory.t[0] + np.arange(len(q)) * dt
+        return JointTrajectory(t, q, g, trajectory.joint_names)
 
     def check(self, trajectory: JointTrajectory) -> None:
         check_start(self.name, trajectory, arm_qpos(self.env), self.config.start_tolerance)

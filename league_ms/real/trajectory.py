@@ -161,6 +161,17 @@ class JointTrajectory:
             t, self.q, self.gripper_width, self.joint_names, {**self.meta, "time_scale": scale}
         )
 
+    def stretched(self, factors: ArrayLike) -> JointTrajectory:
+        """The same samples with interval k (sample k to k+1) lasting `factors[k]` times longer:
+        a path slowed down where it is too fast, and only there (`meta` is kept as it is)."""
+        f = np.asarray(factors, dtype=np.float64).reshape(-1)
+        if len(f) != max(0, len(self) - 1) or not np.all(np.isfinite(f) & (f > 0)):
+            raise TrajectoryFormatError(
+                f"stretched: need {len(self) - 1} finite positive factors, got {f.tolist()}"
+            )
+        t = self.t[0] + np.r_[0.0, np.cumsum(np.diff(self.t) * f)]
+        return JointTrajectory(t, self.q, self.gripper_width, self.joint_names, self.meta)
+
     # ------------------------------------------------------------------------------ export
     def to_dict(self) -> dict[str, Any]:
         return {
