@@ -52,6 +52,31 @@ def skill_proficiency(attempts: Sequence[SkillAttempt]) -> dict[str, float]:
     return {op: sum(v) / len(v) for op, v in sorted(sums.items())}
 
 
+def fresh_episode_options(env: LeagueTaskEnv) -> dict[str, Any]:
+    """The reset options that start an evaluation episode as the first one of a process: on the
+    CPU a rebuilt scene (`reconfigure`), so the same seed gives the same episode whatever ran
+    before (issue 17); on the GPU none (a rebuild is slow there, and the history dependence of
+    GPU batches was not examined).
+
+    Why a plain reset is not enough (measured on StackAtTarget with the shipped skills): the
+    first difference after a reset is always the moment the resting cubes fall asleep. In a
+    fresh scene they do at control step 8 (PhysX's 0.4 s wake counter); after some histories
+    one sleeps a sub-step or two steps later, 1e-7 m lower, and from there the episode differs
+    (`league-ms eval` of the training goal after test_swapped: 0.957, 28/32; alone 0.919, 26/32).
+    What decides it is PhysX state that pose and velocity writes leave alone and SAPIEN does not
+    expose. Part of it is each body's sleep filter (accumulated velocities: `put_to_sleep()` +
+    `wake_up()` of every body after the reset removes the difference after a whole episode),
+    but not all: after a reset with cube2 held in the fingers the cubes still fall asleep late,
+    and no per-body call restores that (re-adding bodies perturbs the scene further).
+    ManiSkill's own state is not it: the controller targets are reset, the joint drive targets
+    of the last episode (different at the reset) are overwritten by the first action before any
+    physics step, the task RNG is seeded per episode and the skills act deterministically (an
+    open-loop replay of a fresh episode's actions after a whole earlier episode is bit-identical
+    once the sleep filters are cleared, with those still different). A rebuild costs ~0.4 s per
+    episode (a reset alone 0.02 s; an episode of the shipped StackAtTarget skills ~4 s)."""
+    return {} if env.gpu_sim_enabled else {"reconfigure": True}
+
+
 def evaluate_goal(
     env: Any,
     skills: Mapping[str, SkillPolicy],
@@ -62,7 +87,9 @@ def evaluate_goal(
     on_episode: Any = None,
 ) -> GoalEvaluation:
     """Run `episodes` episodes of `goal` with seeds seed, seed + 1, ... (batched over num_envs;
-    a last partial batch runs only the envs it needs, so E episodes mean the same at any N)."""
+    a last partial batch runs only the envs it needs, so E episodes mean the same at any N).
+    Each batch starts from `fresh_episode_options`: an episode does not depend on what the
+    process ran before."""
     import torch
 
     from league_ms.league.execution import make_primitives
@@ -72,13 +99,7 @@ def evaluate_goal(
     base.set_goal(goal)
     out = GoalEvaluation(goal, [], [])
     primitives = make_primitives(cfg)
-    # CPU: every episode starts in a freshly built scene. A reset keeps PhysX state it cannot
-    # reach (contact pairs and sleep counters of the cubes resting on the table across it, and
-    # solver bookkeeping that re-adding bodies did not clear), so an episode's outcome depended on
-    # what the process ran before: the training goal after test_swapped gave 0.957 (28/32), alone
-    # 0.919 (26/32). Rebuilding costs ~0.3 s per episode. GPU batches are not rebuilt (slow there,
-    # and their history dependence was not examined).
-    fresh = {} if base.gpu_sim_enabled else {"reconfigure": True}
+    fresh = fresh_episode_options(base)
     try:
         done = 0
         while done < episodes:
