@@ -36,12 +36,12 @@ detector:
   quad_decimate: 1.0          # 2.0 is ~3x faster but misses small tags (< ~40 px)
   quad_sigma: 0.0
   refine_edges: true
-  decode_sharpening: 0.25
+  decode_sharpening: 1.0      # sharpened bit samples: more blurred small tags decode
   threads: 1
   min_white_black_diff: 25    # libapriltag quad search skips flatter tiles (noise costs 10-20x)
   noise_white_black_factor: 6.0  # raised per frame to this many times the image noise sigma
   max_hamming: 2              # bit errors corrected (tag36h11 codes are 11 bits apart)
-  min_decision_margin: 20.0   # blurred / glared tags decode weakly
+  min_decision_margin: 80.0   # on the sharpened samples (~4.5x the margins at 0.25)
   min_side_px: 6.0            # the pose uncertainty (fusion) decides whether small tags suffice
   max_reprojection_error_px: 1.0
   min_ambiguity_ratio: 3.0    # err(2nd IPPE pose) / err(best) below this: the tag is ambiguous,
@@ -50,7 +50,7 @@ detector:
   max_blur_cells: 0.9         # reject tags blurred (beyond sharp_edge_px) over this part of a cell
   sharp_edge_px: 1.3          # width of an in-focus edge on this camera, px
   min_edge_contrast: 25.0
-  min_contrast_ratio: 0.5     # weakest / strongest edge contrast: partly covered or shadowed
+  min_contrast_ratio: 0.3     # weakest / strongest edge contrast: partly covered or shadowed
   corner_offset_px: -0.5      # libapriltag pixel centres are at +0.5
 
 # Rigid objects: each lists its tags and each tag's pose in the object frame (T_obj_tag).
@@ -99,7 +99,8 @@ fusion:
   corner_sigma_px: 0.15       # corner noise of a sharp tag, px (pose uncertainty) ...
   blur_sigma_per_px: 0.1      # ... plus this per px of blur beyond sharp_edge_px
   max_position_std: 0.003     # refuse estimates less certain than this (m) ...
-  max_rotation_std_deg: 1.0   # ... or this (deg)
+  max_rotation_std_deg: 1.0   # ... or this (deg), free (6-DoF) estimates ...
+  max_resting_yaw_std_deg: 1.2  # ... and this yaw (deg) on a support (tuned on the bench)
 
 support:
   enabled: true               # fit `resting` objects over (x, y, yaw) on their support
@@ -110,6 +111,7 @@ support:
   max_tilt_deg: 25.0          # a more tilted estimate is not tried (held, tipped)
   footprint_margin: 0.005     # slack of "centre over the lower object's top face", m
   max_residual_px: 1.0        # corners must fit the constrained pose this well (RMS per tag)
+  hidden_supports: true       # may rest on an object this frame does not resolve
 
 filter:
   window: 5                   # frames per estimate

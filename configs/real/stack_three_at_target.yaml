@@ -36,12 +36,12 @@ detector:
   quad_decimate: 1.0          # 2.4 cm side tags are 16-55 px at 0.55-0.9 m; decimation misses some
   quad_sigma: 0.0
   refine_edges: true
-  decode_sharpening: 0.25
+  decode_sharpening: 1.0      # sharpened bit samples: more blurred small tags decode
   threads: 1
   min_white_black_diff: 25    # libapriltag's 5 let sensor noise slow quad search 10-20x
   noise_white_black_factor: 6.0  # ... and this keeps noisier frames as fast (6 x noise sigma)
   max_hamming: 2              # small and blurred tags decode with 1-2 bit errors
-  min_decision_margin: 20.0
+  min_decision_margin: 80.0   # on the sharpened samples (~4.5x the margins at 0.25)
   min_side_px: 6.0            # a foreshortened top tag still fixes the yaw; uncertainty decides
   max_reprojection_error_px: 1.0
   min_ambiguity_ratio: 3.0    # below: the tag alone cannot tell its tilt from the mirror image
@@ -50,7 +50,7 @@ detector:
   max_blur_cells: 0.9         # blur beyond a sharp edge (sharp_edge_px), in cells of the tag:
   sharp_edge_px: 1.3          # scale-aware (tuned on `league-ms bench perception`, see docs)
   min_edge_contrast: 25.0
-  min_contrast_ratio: 0.5     # weakest / strongest edge contrast: partly covered or shadowed
+  min_contrast_ratio: 0.3     # weakest / strongest edge contrast: partly covered or shadowed
   corner_offset_px: -0.5
 
 # 4 cm cubes: a 3 cm tag on the top and a 2.4 cm one on each side face (whichever faces the
@@ -100,7 +100,8 @@ fusion:
   corner_sigma_px: 0.15       # corner noise of a sharp tag (measured 0.09-0.12 px on renders)
   blur_sigma_per_px: 0.1      # + this per pixel of blur beyond sharp
   max_position_std: 0.003     # refuse estimates less certain than this (m) ...
-  max_rotation_std_deg: 1.0   # ... or this (deg): 3 sigma inside the 5 mm / 2 deg the sync needs
+  max_rotation_std_deg: 1.0   # ... or this (deg), free (6-DoF) estimates ...
+  max_resting_yaw_std_deg: 1.2  # ... and this yaw (deg) on a support (tuned on the bench)
 
 # Cubes and the target mat rest on the table or on each other (`resting` above: bottom, top and
 # top-face half extents in the object frame). Their pose is then fit over (x, y, yaw) only, on
@@ -114,6 +115,7 @@ support:
   max_tilt_deg: 25.0
   footprint_margin: 0.005
   max_residual_px: 1.0        # else the corners say it is not resting (held, tipped)
+  hidden_supports: true       # may rest on an object this frame does not resolve
 
 filter:
   window: 5

@@ -38,12 +38,12 @@ detector:
   quad_decimate: 1.0          # 2.4 cm tags are 25-35 px at 0.7-0.9 m
   quad_sigma: 0.0
   refine_edges: true
-  decode_sharpening: 0.25
+  decode_sharpening: 1.0      # sharpened bit samples: more blurred small tags decode
   threads: 1
   min_white_black_diff: 25    # libapriltag's 5 let sensor noise slow quad search 10-20x
   noise_white_black_factor: 6.0
   max_hamming: 2
-  min_decision_margin: 20.0
+  min_decision_margin: 80.0   # on the sharpened samples (~4.5x the margins at 0.25)
   min_side_px: 6.0
   max_reprojection_error_px: 1.0
   min_ambiguity_ratio: 3.0
@@ -52,7 +52,7 @@ detector:
   max_blur_cells: 0.9         # scale-aware: blur beyond sharp_edge_px, in tag cells
   sharp_edge_px: 1.3
   min_edge_contrast: 25.0
-  min_contrast_ratio: 0.5
+  min_contrast_ratio: 0.3     # weakest / strongest edge contrast: partly covered or shadowed
   corner_offset_px: -0.5
 
 objects:
@@ -119,7 +119,8 @@ fusion:
   corner_sigma_px: 0.15
   blur_sigma_per_px: 0.1
   max_position_std: 0.003
-  max_rotation_std_deg: 1.0
+  max_rotation_std_deg: 1.0   # ... or this (deg), free (6-DoF) estimates ...
+  max_resting_yaw_std_deg: 1.2  # ... and this yaw (deg) on a support (tuned on the bench)
 
 support:
   enabled: true
@@ -130,6 +131,7 @@ support:
   max_tilt_deg: 25.0
   footprint_margin: 0.005
   max_residual_px: 1.0
+  hidden_supports: true       # may rest on an object this frame does not resolve
 
 filter:
   window: 5

@@ -8,7 +8,6 @@ can report "tag 7 seen but ignored (not in the config)" instead of silently drop
 
 from __future__ import annotations
 
-import ctypes
 import enum
 from collections import Counter
 from collections.abc import Mapping
@@ -19,9 +18,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from league_ms.perception.apriltag_lib import AprilTagLibrary
 from league_ms.perception.camera import CameraModel
 from league_ms.perception.corners import refine_tag_corners
-from league_ms.perception.errors import ImageError, MissingDependencyError
+from league_ms.perception.errors import ImageError
 from league_ms.perception.geometry import F64, rotation_angle_deg, transform_from_rvec_tvec
 from league_ms.perception.tags import (
     APRILTAG_TO_TLTRBRBL,
@@ -46,8 +46,10 @@ class DetectorConfig:
     """Gaussian blur (pixels) before quad detection; helps noisy images."""
     refine_edges: bool = True
     """Snap quad edges to strong gradients (needed for sub-pixel corners after decimation)."""
-    decode_sharpening: float = 0.25
-    """Sharpening of the decoded image; helps small tags."""
+    decode_sharpening: float = 1.0
+    """Sharpening of the bit samples libapriltag decodes (its default is 0.25). On the hard
+    bench 1.0 decoded 4-8 % more of the 16-30 px tags under 5 px of motion blur, the same
+    tags of sharp frames, and was no slower; it also scales the decision margins (~4.5x)."""
     min_white_black_diff: int = 25
     """libapriltag skips image tiles whose max - min grey level is below this when it
     segments quads (its default is 5). Sensor noise of 3 grey levels passes 5 everywhere and
@@ -66,8 +68,10 @@ class DetectorConfig:
     and blurred tags decode with 1-2 errors; tag36h11 codes are 11 bits apart and only the
     configured ids count, so a wrong id needs 9+ flipped bits (on the hard bench, 2 instead of
     0 found 4-8 % more objects, all within the bound)."""
-    min_decision_margin: float = 20.0
-    """Reject weak decodes (libapriltag's decision margin; blurred or tiny tags score low)."""
+    min_decision_margin: float = 80.0
+    """Reject weak decodes (libapriltag's decision margin, on the `decode_sharpening` samples:
+    blurred, glared or tiny tags score low). 80 at sharpening 1.0 is 20 at 0.25; every tag an
+    accepted estimate used on the hard bench scored >= 94."""
     min_side_px: float = 6.0
     """Reject tags whose shortest edge is shorter than this in the image. A foreshortened top
     tag (9-10 px across, 20+ px along) still fixes the yaw a side tag alone cannot; the pose
@@ -102,11 +106,12 @@ class DetectorConfig:
     frames of your camera."""
     min_edge_contrast: float = 25.0
     """Grey levels between white ring and black border below which an edge profile is unusable."""
-    min_contrast_ratio: float = 0.5
+    min_contrast_ratio: float = 0.3
     """Reject a tag whose weakest edge has less than this fraction of its strongest edge's
     contrast (part of the white ring covered or shadowed, or one pair of edges blurred beyond a
-    cell): on the hard bench every accepted pose off by more than 1.2 deg came from such a tag
-    (ratios 0.32 and 0.47); 0 disables."""
+    cell); 0 disables. Before the support prior and the uncertainty gates, 0.5 was needed (two
+    poses 1.2-3 deg off came from tags at 0.32 and 0.47); with them, 0.3 lost no accuracy on
+    the hard bench and found 14 more blurred object-frames of 239."""
 
     def __post_init__(self) -> None:
         if self.family != FAMILY:
@@ -279,86 +284,6 @@ def solve_tag_pose(corners: F64, size: float, K: F64) -> list[tuple[F64, float]]
     return sols
 
 
-class _QuadThreshParams(ctypes.Structure):
-    """libapriltag's `struct apriltag_quad_thresh_params` (apriltag.h, 3.x)."""
-
-    _fields_ = [
-        ("min_cluster_pixels", ctypes.c_int),
-        ("max_nmaxima", ctypes.c_int),
-        ("critical_rad", ctypes.c_float),
-        ("cos_critical_rad", ctypes.c_float),
-        ("max_line_fit_mse", ctypes.c_float),
-        ("min_white_black_diff", ctypes.c_int),
-        ("deglitch", ctypes.c_int),
-    ]
-
-
-class _DetectorStruct(ctypes.Structure):
-    """The head of libapriltag's `struct apriltag_detector`, up to its quad threshold params
-    (pupil-apriltags maps only the fields before `qtp`)."""
-
-    _fields_ = [
-        ("nthreads", ctypes.c_int),
-        ("quad_decimate", ctypes.c_float),
-        ("quad_sigma", ctypes.c_float),
-        ("refine_edges", ctypes.c_int),
-        ("decode_sharpening", ctypes.c_double),
-        ("debug", ctypes.c_int),
-        ("qtp", _QuadThreshParams),
-    ]
-
-
-class _AprilTagLibrary:
-    """A pupil-apriltags detector that is torn down in a safe order, with libapriltag's
-    `min_white_black_diff` set.
-
-    pupil-apriltags 1.0.4's `Detector.__del__` frees the tag family before the detector, whose
-    destroy then reads the freed family (use-after-free; observed as sporadic "Fatal Python
-    error: Aborted" when detectors are garbage collected). Clearing the detector's families
-    first, while they are alive, makes the later destroy a no-op on them.
-
-    pupil-apriltags does not expose libapriltag's quad threshold parameters; the one that
-    matters is written into the C struct directly, after checking that the struct holds
-    libapriltag's documented defaults where it is expected to (a different library layout
-    raises instead of writing to the wrong field).
-    """
-
-    def __init__(self, config: DetectorConfig) -> None:
-        import pupil_apriltags
-
-        self.detector = pupil_apriltags.Detector(
-            families=config.family,
-            nthreads=config.threads,
-            quad_decimate=config.quad_decimate,
-            quad_sigma=config.quad_sigma,
-            refine_edges=int(config.refine_edges),
-            decode_sharpening=config.decode_sharpening,
-        )
-        ptr = ctypes.cast(self.detector.tag_detector_ptr, ctypes.POINTER(_DetectorStruct))
-        qtp = ptr.contents.qtp
-        if (qtp.max_nmaxima, qtp.min_white_black_diff, qtp.max_line_fit_mse) != (10, 5, 10.0):
-            raise MissingDependencyError(
-                "pupil-apriltags: the libapriltag detector struct does not hold the documented "
-                f"quad threshold defaults (max_nmaxima {qtp.max_nmaxima}, min_white_black_diff "
-                f"{qtp.min_white_black_diff}, max_line_fit_mse {qtp.max_line_fit_mse}); this "
-                "library version is not supported"
-            )
-        self._qtp = qtp
-        self.set_min_white_black_diff(config.min_white_black_diff)
-
-    def set_min_white_black_diff(self, value: int) -> None:
-        self._qtp.min_white_black_diff = int(min(max(value, 0), 255))
-
-    def detect(self, gray: NDArray[np.uint8]) -> list:
-        return self.detector.detect(gray)
-
-    def __del__(self) -> None:
-        det = getattr(self, "detector", None)
-        if det is not None and det.tag_detector_ptr is not None:
-            det.libc.apriltag_detector_clear_families.restype = None
-            det.libc.apriltag_detector_clear_families(det.tag_detector_ptr)
-
-
 class TagDetector:
     """Detects configured tags in images of one camera and estimates each tag's pose."""
 
@@ -375,7 +300,7 @@ class TagDetector:
             raise ValueError(f"TagDetector: tag sizes must be positive, got {bad}")
         self.tag_sizes = dict(tag_sizes)
         c = self.config
-        self._detector = _AprilTagLibrary(self.config)
+        self._detector = AprilTagLibrary(self.config)
         # printed-tag corner i sits at official corner _roll[i] (Rz(180) swaps TL<->BR, TR<->BL)
         self._roll = np.array([2, 3, 0, 1] if c.tag_source is TagSource.OPENCV else [0, 1, 2, 3])
 
@@ -408,24 +333,9 @@ class TagDetector:
         self, r, tid: int, count: int, gray: NDArray[np.uint8]
     ) -> TagDetection | RejectedTag:
         c = self.config
-        if tid not in self.tag_sizes:
-            return RejectedTag(
-                tid, RejectReason.UNKNOWN_ID, f"tag {tid} is not configured; ignored"
-            )
-        if count > 1:
-            return RejectedTag(
-                tid, RejectReason.DUPLICATE, f"tag {tid} appears {count} times in one image"
-            )
-        if r.hamming > c.max_hamming:
-            return RejectedTag(
-                tid, RejectReason.HAMMING, f"tag {tid}: {r.hamming} bit errors > {c.max_hamming}"
-            )
-        if r.decision_margin < c.min_decision_margin:
-            return RejectedTag(
-                tid,
-                RejectReason.DECISION_MARGIN,
-                f"tag {tid}: decision margin {r.decision_margin:.1f} < {c.min_decision_margin}",
-            )
+        rejected = self._decode_gates(r, tid, count)
+        if rejected is not None:
+            return rejected
         official = np.asarray(r.corners, dtype=np.float64)[list(APRILTAG_TO_TLTRBRBL)]
         raw_corners = official[self._roll] + c.corner_offset_px
         side = float(np.linalg.norm(raw_corners - np.roll(raw_corners, 1, axis=0), axis=1).min())
@@ -435,31 +345,10 @@ class TagDetector:
             )
         blur, blur_px, ratio_c = 0.0, 0.0, 1.0
         if c.refine_corners:
-            ref = refine_tag_corners(gray, raw_corners, c.min_edge_contrast)
-            if not ref.valid:
-                return RejectedTag(
-                    tid,
-                    RejectReason.EDGES_UNUSABLE,
-                    f"tag {tid}: edge profiles unusable (contrast {np.round(ref.contrast)})",
-                )
-            excess = ref.excess_blur_px(c.sharp_edge_px)
-            blur, blur_px = float(np.max(excess / ref.cell_px)), float(excess.max())
-            if blur > c.max_blur_cells:
-                return RejectedTag(
-                    tid,
-                    RejectReason.BLURRED,
-                    f"tag {tid}: edges blurred {blur_px:.1f} px beyond sharp, {blur:.2f} of a "
-                    f"{float(ref.cell_px.min()):.1f} px cell > {c.max_blur_cells}",
-                )
-            ratio_c = ref.contrast_ratio
-            if ratio_c < c.min_contrast_ratio:
-                return RejectedTag(
-                    tid,
-                    RejectReason.EDGES_INCONSISTENT,
-                    f"tag {tid}: edge contrasts {np.round(ref.contrast).tolist()} differ (weakest "
-                    f"/ strongest {ratio_c:.2f} < {c.min_contrast_ratio})",
-                )
-            raw_corners = ref.corners
+            refined = self._refine(gray, raw_corners, tid)
+            if isinstance(refined, RejectedTag):
+                return refined
+            raw_corners, blur, blur_px, ratio_c = refined
         corners = self.camera.undistort_points(raw_corners)
         size = self.tag_sizes[tid]
         sols = solve_tag_pose(corners, size, self.camera.K)
@@ -497,3 +386,56 @@ class TagDetector:
             contrast_ratio=ratio_c,
             ambiguous=bool(ambiguous),
         )
+
+    def _decode_gates(self, r, tid: int, count: int) -> RejectedTag | None:
+        """The gates on what libapriltag decoded: id, uniqueness, bit errors, margin."""
+        c = self.config
+        if tid not in self.tag_sizes:
+            return RejectedTag(
+                tid, RejectReason.UNKNOWN_ID, f"tag {tid} is not configured; ignored"
+            )
+        if count > 1:
+            return RejectedTag(
+                tid, RejectReason.DUPLICATE, f"tag {tid} appears {count} times in one image"
+            )
+        if r.hamming > c.max_hamming:
+            return RejectedTag(
+                tid, RejectReason.HAMMING, f"tag {tid}: {r.hamming} bit errors > {c.max_hamming}"
+            )
+        if r.decision_margin < c.min_decision_margin:
+            return RejectedTag(
+                tid,
+                RejectReason.DECISION_MARGIN,
+                f"tag {tid}: decision margin {r.decision_margin:.1f} < {c.min_decision_margin}",
+            )
+        return None
+
+    def _refine(
+        self, gray: NDArray[np.uint8], raw_corners: F64, tid: int
+    ) -> tuple[F64, float, float, float] | RejectedTag:
+        """Refined corners, blur (cells, px) and edge contrast ratio, or why the edges fail."""
+        c = self.config
+        ref = refine_tag_corners(gray, raw_corners, c.min_edge_contrast)
+        if not ref.valid:
+            return RejectedTag(
+                tid,
+                RejectReason.EDGES_UNUSABLE,
+                f"tag {tid}: edge profiles unusable (contrast {np.round(ref.contrast)})",
+            )
+        excess = ref.excess_blur_px(c.sharp_edge_px)
+        blur, blur_px = float(np.max(excess / ref.cell_px)), float(excess.max())
+        if blur > c.max_blur_cells:
+            return RejectedTag(
+                tid,
+                RejectReason.BLURRED,
+                f"tag {tid}: edges blurred {blur_px:.1f} px beyond sharp, {blur:.2f} of a "
+                f"{float(ref.cell_px.min()):.1f} px cell > {c.max_blur_cells}",
+            )
+        if ref.contrast_ratio < c.min_contrast_ratio:
+            return RejectedTag(
+                tid,
+                RejectReason.EDGES_INCONSISTENT,
+                f"tag {tid}: edge contrasts {np.round(ref.contrast).tolist()} differ (weakest "
+                f"/ strongest {ref.contrast_ratio:.2f} < {c.min_contrast_ratio})",
+            )
+        return ref.corners, blur, blur_px, ref.contrast_ratio

@@ -6,24 +6,25 @@ A small tag alone fixes its pose poorly along the viewing ray and in tilt: on th
 or on the cube below it, is not free in those directions: its bottom face lies on the support
 plane and its z axis is vertical. So a resting object's pose is re-fit to the same tag corners
 over (x, y, yaw) only, with z = support height - bottom and no tilt; the support is chosen from
-the estimate itself (the table, or the top of an estimated object whose footprint holds this
-object's centre, within `max_height_gap`) and the fit must explain every used tag's corners
-within `max_residual_px`, otherwise the prior does not hold (a held cube, a tipped one) and the
-object keeps its 6-DoF estimate and the gates that come with it.
+the estimate itself (the table, the top of an estimated object whose footprint holds this
+object's centre, a seen drawer's tray floor, or the top of an object hidden under it; within
+`max_height_gap`: `league_ms.perception.resting`) and the fit must explain every used tag's
+corners within `max_residual_px`, otherwise the prior does not hold (a held cube, a tipped one)
+and the object keeps its 6-DoF estimate and the gates that come with it.
 
-The fit is a 3-parameter least-squares problem (scipy's MINPACK Levenberg-Marquardt with an
-analytic Jacobian); OpenCV's PnP solvers have no way to hold some degrees of freedom fixed.
+The fit is a 3-parameter least-squares problem (a small Levenberg-Marquardt with an analytic
+Jacobian); OpenCV's PnP solvers have no way to hold some degrees of freedom fixed.
 Uncertainties come from the same Jacobians: (J^T W J)^-1 with W the inverse corner noise of
 each tag (larger for blurred tags), inflated when the fit's residuals exceed that noise.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 
 from league_ms.perception.geometry import F64, make_transform, rot_z
 
@@ -94,6 +95,13 @@ class SupportConfig:
     max_residual_px: float = 1.0
     """Largest RMS corner residual (pixels) of any used tag under the constrained fit; beyond
     it the corners say the object is not resting as assumed."""
+    hidden_supports: bool = True
+    """Also try the top of a configured resting object that the frame does not resolve as the
+    support (standing on the table or on a resolved surface under the object): the lower cube
+    of a stack is often hidden by the upper one's overhang, or seen only through tags too small
+    to pass the gates, and without it the upper cube would be left to a 6-DoF estimate from
+    small tags. Only the height is assumed (one object's thickness), never the hidden object's
+    pose."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -144,8 +152,44 @@ def _weights(sigma_px: F64 | float, n: int) -> F64:
     return np.repeat(1.0 / np.broadcast_to(np.asarray(sigma_px, dtype=np.float64), n), 2)
 
 
-def _project(P_cam: F64, K: F64) -> F64:
-    return P_cam[:, :2] / P_cam[:, 2:3] * K[[0, 1], [0, 1]] + K[:2, 2]
+def levenberg_marquardt(
+    evaluate: Callable[[F64], tuple[F64, F64] | None],
+    p0: F64,
+    step_tol: F64,
+    max_iter: int = 100,
+) -> tuple[F64, F64, F64] | None:
+    """Minimise |r(p)|^2 over a few parameters (Levenberg-Marquardt with Marquardt's diagonal
+    scaling); `evaluate(p)` returns (r, dr/dp), or None where r is undefined (behind the camera).
+
+    Returns (p, r, dr/dp) at the minimum, or None without convergence in `max_iter` steps. A
+    3-parameter fit of 4-12 corners converges in 3-6 steps; scipy's MINPACK wrapper spent more
+    on call overhead than on the fit.
+    """
+    p = np.array(p0, dtype=np.float64)
+    ev = evaluate(p)
+    if ev is None:
+        return None
+    r, J = ev
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(max_iter):
+        A, g = J.T @ J, J.T @ r
+        try:
+            dp = -np.linalg.solve(A + lam * np.diag(np.maximum(A.diagonal(), 1e-12)), g)
+        except np.linalg.LinAlgError:
+            return None
+        small = bool(np.all(np.abs(dp) <= step_tol))
+        trial = evaluate(p + dp)
+        cost_new = float("inf") if trial is None else float(trial[0] @ trial[0])
+        if trial is not None and cost_new < cost:
+            converged = small or cost - cost_new <= 1e-12 * cost
+            p, (r, J), cost, lam = p + dp, trial, cost_new, max(lam / 10.0, 1e-12)
+            if converged:
+                return p, r, J
+        elif small or lam > 1e12:
+            return p, r, J  # no smaller cost within reach: at the minimum
+        else:
+            lam *= 10.0
+    return None
 
 
 def fit_resting(
@@ -168,47 +212,39 @@ def fit_resting(
     R_cb, t_cb = T_cam_base[:3, :3], T_cam_base[:3, 3]
     bx, by, bz = body_points.T
     target = image_points.reshape(-1)
-    fx, fy = K[0, 0], K[1, 1]
+    f = K[[0, 1], [0, 1]]
+    # camera-frame points: u R0 + v R1 + C, with (u, v) the base-frame x, y of each point
+    R0, R1 = R_cb[:, 0], R_cb[:, 1]
+    C = np.outer(bz + z, R_cb[:, 2]) + t_cb
 
-    def cam_points(p: F64) -> F64:
+    def evaluate(p: F64) -> tuple[F64, F64] | None:
         c, s = np.cos(p[2]), np.sin(p[2])
-        base = np.column_stack([c * bx - s * by + p[0], s * bx + c * by + p[1], bz + z])
-        return base @ R_cb.T + t_cb
-
-    def residual(p: F64) -> F64:
-        P = cam_points(p)
-        return (_project(P, K).reshape(-1) - target) * w
-
-    def jacobian(p: F64) -> F64:
-        c, s = np.cos(p[2]), np.sin(p[2])
-        P = cam_points(p)
-        X, Y, Z = P.T
-        # d(base point)/d(x, y, yaw), then through the camera rotation and the pinhole
-        d_base = np.zeros((len(P), 3, 3))
-        d_base[:, 0, 0] = 1.0
-        d_base[:, 1, 1] = 1.0
-        d_base[:, 0, 2] = -s * bx - c * by
-        d_base[:, 1, 2] = c * bx - s * by
-        d_cam = np.einsum("ij,njk->nik", R_cb, d_base)
+        u, v = c * bx - s * by + p[0], s * bx + c * by + p[1]
+        P = np.outer(u, R0) + np.outer(v, R1) + C
+        Z = P[:, 2:3]
+        if np.any(Z <= 0):
+            return None
+        xy = P[:, :2] / Z
+        r = ((xy * f + K[:2, 2]).reshape(-1) - target) * w
+        # d(camera point)/d(x, y, yaw): R0, R1 and (v0 - v) R0 + (u - u0) R1, then the pinhole
+        dyaw = np.outer(p[1] - v, R0) + np.outer(u - p[0], R1)
         J = np.empty((len(P), 2, 3))
-        J[:, 0] = fx * (d_cam[:, 0] / Z[:, None] - (X / Z**2)[:, None] * d_cam[:, 2])
-        J[:, 1] = fy * (d_cam[:, 1] / Z[:, None] - (Y / Z**2)[:, None] * d_cam[:, 2])
-        return J.reshape(-1, 3) * w[:, None]
+        for k, dP in enumerate((R0[None, :], R1[None, :], dyaw)):
+            J[:, :, k] = (dP[:, :2] - xy * dP[:, 2:3]) / Z * f
+        return r, J.reshape(-1, 3) * w[:, None]
 
-    p0 = np.asarray(init, dtype=np.float64)
-    if np.any(cam_points(p0)[:, 2] <= 0):
+    sol = levenberg_marquardt(evaluate, np.asarray(init, dtype=np.float64), STEP_TOL)
+    if sol is None:
         return None
-    sol = least_squares(residual, p0, jac=jacobian, method="lm", x_scale=[0.01, 0.01, 0.1])
-    if not sol.success or np.any(cam_points(sol.x)[:, 2] <= 0):
-        return None
+    p, fun, jac = sol
     # residuals beyond the assumed noise inflate the covariance (never shrink it)
-    scale = max(1.0, float(np.sum(sol.fun**2)) / max(sol.fun.size - 3, 1))
+    scale = max(1.0, float(np.sum(fun**2)) / max(fun.size - 3, 1))
     try:
-        cov = scale * np.linalg.inv(sol.jac.T @ sol.jac)
+        cov = scale * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
         return None
-    r = (sol.fun / w).reshape(-1, 2)
-    x, y, yaw = sol.x
+    r = (fun / w).reshape(-1, 2)
+    x, y, yaw = p
     T = make_transform(rot_z(yaw), [x, y, z])
     return RestingFit(
         T,
@@ -216,6 +252,10 @@ def fit_resting(
         float(np.sqrt(cov[0, 0] + cov[1, 1])),
         float(np.degrees(np.sqrt(cov[2, 2]))),
     )
+
+
+STEP_TOL = np.array([1e-9, 1e-9, 1e-8])
+"""Convergence of the resting fit: steps below this in x, y (m) and yaw (rad)."""
 
 
 def pose_covariance(

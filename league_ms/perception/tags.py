@@ -102,12 +102,13 @@ def verify_tag_bitmap(tag_id: int, cell_px: int = 12) -> None:
     The detector knows the official code words and reports corners in a fixed order relative
     to the decoded orientation, so an image rotated by 90/180/270 degrees fails here.
     """
-    from league_ms.perception.detector import DetectorConfig, _AprilTagLibrary
+    from league_ms.perception.apriltag_lib import AprilTagLibrary
+    from league_ms.perception.detector import DetectorConfig
 
     img = official_tag_bitmap(tag_id, cell_px)
     pad = 3 * cell_px
     img = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
-    dets = _AprilTagLibrary(DetectorConfig(quad_decimate=1.0)).detect(img)
+    dets = AprilTagLibrary(DetectorConfig(quad_decimate=1.0)).detect(img)
     if len(dets) != 1 or dets[0].tag_id != tag_id or dets[0].hamming != 0:
         found = [(d.tag_id, d.hamming) for d in dets]
         raise TagBitmapError(

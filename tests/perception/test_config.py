@@ -51,7 +51,8 @@ def test_example_config_loads(example):
     rest = cfg.object("cube_red").resting
     assert (rest.bottom, rest.top, rest.half_xy) == (-0.02, 0.02, (0.02, 0.02))
     assert cfg.support.enabled and cfg.support.table_z == 0.0
-    assert cfg.fusion.max_rotation_std_deg == 1.0 and cfg.detector.min_contrast_ratio == 0.5
+    assert cfg.fusion.max_rotation_std_deg == 1.0 and cfg.detector.min_contrast_ratio == 0.3
+    assert cfg.fusion.max_resting_yaw_std_deg == 1.2 and cfg.support.hidden_supports
     assert task_config_path("example_stack_three", ROOT) == EXAMPLE
 
 

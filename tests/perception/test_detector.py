@@ -63,15 +63,16 @@ def test_blur_gate_is_scale_aware(camera):
     """A sharp 16 px tag's edges are 2 px cells wide in total, which a gate on width / cell read
     as blur; the gate judges only the blur beyond a sharp edge, so the same threshold keeps the
     sharp small tag and refuses a 42 px tag smeared by 9 px."""
+    from league_ms.perception.apriltag_lib import AprilTagLibrary
     from league_ms.perception.corners import refine_tag_corners
-    from league_ms.perception.detector import APRILTAG_TO_TLTRBRBL, _AprilTagLibrary, to_gray_u8
+    from league_ms.perception.detector import APRILTAG_TO_TLTRBRBL, to_gray_u8
 
     cfg = DetectorConfig(quad_decimate=1.0, max_blur_cells=0.8, min_contrast_ratio=0.0)
     T_far = make_transform(rot_x(np.pi + 0.2) @ rot_z(0.3), [0.02, 0.01, 1.6])
     small = warp_tags(camera, [(7, SIZE, T_far)])
     d = TagDetector(camera, {7: SIZE}, cfg).detect(small).by_id[7]
     assert d.side_px < 17 and d.blur_cells < 0.1 and d.blur_px < 0.5
-    raw = _AprilTagLibrary(cfg).detect(to_gray_u8(small))[0]
+    raw = AprilTagLibrary(cfg).detect(to_gray_u8(small))[0]
     corners = np.asarray(raw.corners, float)[list(APRILTAG_TO_TLTRBRBL)] - 0.5
     assert refine_tag_corners(to_gray_u8(small), corners).blur_cells > 0.5  # width / cell
     blurred = cv2.blur(small, (3, 1))
@@ -95,7 +96,7 @@ def test_partly_covered_tag_is_refused_by_its_edge_contrast(camera):
     n /= np.linalg.norm(n)
     quad = np.array([a + 2 * n, b + 2 * n, b + 9 * n, a + 9 * n]).round().astype(np.int32)
     covered = image.copy()
-    cv2.fillConvexPoly(covered, quad, (90, 90, 90))
+    cv2.fillConvexPoly(covered, quad, (50, 50, 50))
     result = TagDetector(camera, {7: SIZE}).detect(covered)
     assert [r.reason for r in result.rejected] == [RejectReason.EDGES_INCONSISTENT]
     assert "weakest / strongest" in result.rejected[0].message

@@ -33,7 +33,7 @@ TOP = TagMount(0, 0.04, make_transform(np.eye(3), [0, 0, H]))
 SIDE_X = TagMount(1, 0.04, make_transform(rot_z(np.pi / 2) @ rot_x(np.pi / 2), [H, 0, 0]))
 SIDE_Y = TagMount(2, 0.04, make_transform(rot_x(np.pi / 2), [0, -H, 0]))
 CUBE = ObjectSpec("cube", (TOP, SIDE_X, SIDE_Y))
-FREE = FusionConfig(max_position_std=1.0, max_rotation_std_deg=180.0)
+FREE = FusionConfig(max_position_std=1.0, max_rotation_std_deg=180.0, max_resting_yaw_std_deg=180.0)
 """Uncertainty gates off: these tests are about fusion (test_support covers the gates)."""
 
 

@@ -20,6 +20,7 @@ from league_ms.perception import (
     TagDetection,
     TagMount,
     estimate_frame,
+    load_perception_config,
 )
 from league_ms.perception.detector import solve_tag_pose
 from league_ms.perception.geometry import (
@@ -30,7 +31,7 @@ from league_ms.perception.geometry import (
     rot_z,
     transform_points,
 )
-from league_ms.perception.support import fit_resting, pose_uncertainty, tilt_deg
+from league_ms.perception.support import TABLE, fit_resting, pose_uncertainty, tilt_deg
 from league_ms.perception.tags import tag_corners
 
 H = 0.02  # the real configs' 4 cm cubes: a 3 cm top tag, 2.4 cm side tags 4 mm below centre
@@ -118,7 +119,9 @@ def test_one_small_side_tag_on_the_table_gives_an_accurate_pose(camera):
     assert worst6 > 3.0  # the same corners in 6 DoF: millimetres off along the ray
 
 
-LOOSE = FusionConfig(max_position_std=1.0, max_rotation_std_deg=180.0)
+LOOSE = FusionConfig(
+    max_position_std=1.0, max_rotation_std_deg=180.0, max_resting_yaw_std_deg=180.0
+)
 """No uncertainty gate (to show what a free single-tag estimate does)."""
 
 
@@ -134,10 +137,24 @@ def test_a_cube_on_a_cube_rests_on_its_top_with_overhang(camera):
     assert up.T_base_obj[2, 3] == pytest.approx(3 * H)
     dt, dr = err(up.T_base_obj, T_up)
     assert dt < 1.5 and dr < 1.0
-    # without the lower cube in view nothing carries the upper cube at its height: 6 DoF
-    alone = frame(camera, [replace(dets[2], ambiguous=False)])
-    alone = estimate_frame(alone, [UPPER, LOWER], config=LOOSE)
-    assert alone.objects["upper"].support is None
+    # without the lower cube in view the upper cube may rest on it unseen: the top of a hidden
+    # cube standing on the table (its height, not its pose, is all that is assumed)
+    alone = frame(camera, [dets[2]])
+    hidden = estimate_frame(alone, [UPPER, LOWER]).objects["upper"]
+    assert hidden.support == "lower (hidden) on table"
+    assert hidden.T_base_obj[2, 3] == pytest.approx(3 * H)
+    dt, dr = err(hidden.T_base_obj, T_up)
+    assert dt < 1.5 and dr < 1.0
+    # without hidden supports nothing carries the upper cube at its height: 6 DoF
+    off = SupportConfig(hidden_supports=False)
+    free = frame(camera, [replace(dets[2], ambiguous=False)])
+    free = estimate_frame(free, [UPPER, LOWER], config=LOOSE, support=off)
+    assert free.objects["upper"].support is None
+    # a lower cube seen elsewhere on the table is not hidden under it either
+    T_away = make_transform(rot_z(0.2), [0.1, -0.08, H])
+    away = [replace(dets[2], ambiguous=False), detection(camera, LOWER.tags[0], T_away)]
+    est = estimate_frame(frame(camera, away), [UPPER, LOWER], config=LOOSE)
+    assert est.objects["lower"].support == "table" and est.objects["upper"].support is None
 
 
 def test_a_flipped_single_tag_is_resolved_by_the_support(camera):
@@ -238,3 +255,33 @@ def test_support_and_resting_validation():
         SupportConfig(max_height_gap=0.0)
     with pytest.raises(ValueError, match="max_position_std"):
         FusionConfig(max_position_std=0.0)
+
+
+def test_an_item_rests_on_an_open_drawers_tray_floor(camera):
+    """StowObject's shipped config: a block on the tray floor of an open drawer (14 mm above
+    the carcass bottom) rests there, not on the table, when the drawer's tag is seen."""
+    cfg = load_perception_config("configs/real/stow_object.yaml")
+    cabinet, item = cfg.object("cabinet0"), cfg.object("item1")
+    drawer = next(d for d in cfg.drawers if d.name == "cabinet0_drawer")
+    assert drawer.floor is not None and drawer.floor.height == pytest.approx(0.014)
+    q = 0.1
+    T_cab = make_transform(rot_z(np.pi + 0.1), [-0.02, 0.0, 0.0])  # drawer opens towards +x
+    floor = np.array([*drawer.floor.centre_xy, drawer.floor.height]) + q * drawer.axis
+    T_item = T_cab @ make_transform(rot_z(0.3), floor + np.array([0.0, 0.01, 0.015]))
+    T_tag = T_cab @ make_transform(np.eye(3), q * drawer.axis) @ drawer.tag.T_obj_tag
+    drawer_tag = TagMount(drawer.tag.tag_id, drawer.tag.size, T_tag)
+    dets = [detection(camera, t, T_cab) for t in cabinet.tags]
+    dets.append(detection(camera, drawer_tag, np.eye(4)))
+    dets.append(detection(camera, item.tags[0], T_item, noise_px=0.15, seed=2))
+    est = estimate_frame(frame(camera, dets), cfg.objects, cfg.drawers)
+    assert est.drawers["cabinet0_drawer"].q == pytest.approx(q, abs=0.002)
+    obs = est.objects["item1"]
+    assert obs.support == "cabinet0_drawer" and obs.tag_ids == (40,)
+    assert obs.T_base_obj[2, 3] == pytest.approx(T_item[2, 3], abs=1e-4)
+    dt, dr = err(obs.T_base_obj, T_item)
+    assert dt < 1.5 and dr < 1.0
+    # the drawer's tag hidden: no floor is known, and the item is not pulled onto the table
+    # 14 mm below it
+    est = estimate_frame(frame(camera, dets[:2] + dets[3:]), cfg.objects, cfg.drawers)
+    assert est.missing["cabinet0_drawer"].status is ObservationStatus.NOT_SEEN
+    assert "item1" not in est.objects or est.objects["item1"].support != TABLE
