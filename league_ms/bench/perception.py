@@ -108,6 +108,9 @@ class BenchPerceptionConfig:
     """distance: use the blur-robust corner refinement (league_ms.perception.corners)"""
     tag_size: float = 0.04
     """distance: black-square edge of the tags, metres"""
+    resting: bool = True
+    """distance: the cube rests on the table (fit over x, y, yaw like the real configs' cubes);
+    off: free 6-DoF estimates, which the pose-uncertainty gate refuses when far"""
     repeats: int = 3
     """distance: timed `observe` calls per frame (the table reports the median)"""
     supersample: int = 2

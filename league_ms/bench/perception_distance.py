@@ -1,7 +1,9 @@
 """`league-ms bench perception --suite distance`: the older, easier benchmark.
 
 One 5 cm cube with 4 cm tags on three faces at 45 degrees elevation, rendered by SAPIEN: pose
-error and `observe` time by camera distance, resolution and libapriltag quad decimation.
+error and `observe` time by camera distance, resolution and libapriltag quad decimation. The
+cube rests on the table (`--resting`, as the real configs' cubes do); `--no-resting` measures
+free 6-DoF estimates, which the pose-uncertainty gate refuses when the tags are small.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from league_ms.perception.geometry import look_at, make_transform, pose_distance
 from league_ms.perception.objects import ObjectSpec, TagMount
 from league_ms.perception.pipeline import Perceiver
 from league_ms.perception.render import TagScene
+from league_ms.perception.support import RestingSpec
 
 if TYPE_CHECKING:
     from league_ms.bench.perception import BenchPerceptionConfig
@@ -30,8 +33,9 @@ if TYPE_CHECKING:
 DISTANCE_CUBE_HALF = 0.025
 
 
-def _cube(tag_size: float) -> ObjectSpec:
+def _cube(tag_size: float, resting: bool) -> ObjectSpec:
     h = DISTANCE_CUBE_HALF + 2e-4
+    c = DISTANCE_CUBE_HALF
     return ObjectSpec(
         "cube",
         (
@@ -39,6 +43,7 @@ def _cube(tag_size: float) -> ObjectSpec:
             TagMount(1, tag_size, make_transform(rot_z(np.pi / 2) @ rot_x(np.pi / 2), [h, 0, 0])),
             TagMount(2, tag_size, make_transform(rot_x(np.pi / 2), [0, -h, 0])),
         ),
+        RestingSpec(-c, c, (c, c)) if resting else None,
     )
 
 
@@ -78,7 +83,7 @@ Key = tuple[str, float]
 
 
 def _setup(cfg: BenchPerceptionConfig) -> tuple[TagScene, ObjectSpec, dict[Key, Perceiver]]:
-    spec = _cube(cfg.tag_size)
+    spec = _cube(cfg.tag_size, cfg.resting)
     scene = TagScene()
     scene.add_box("cube", [DISTANCE_CUBE_HALF] * 3, (0.8, 0.3, 0.2), spec.tags)
     perceivers: dict[Key, Perceiver] = {}
