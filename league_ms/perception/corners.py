@@ -69,11 +69,11 @@ def refine_tag_corners(
 ) -> EdgeRefinement:
     """Refine a tag's 4 corners (cyclic order, OpenCV pixel convention) on a grayscale image.
 
-    All four edges are sampled and solved at once (one `cv2.remap`, batched line fits): the
-    per-edge Python loop cost ~1.5 ms a tag, which a frame of 6-10 small tags cannot afford.
+    All four edges are sampled and solved at once (one `cv2.remap`, batched line fits): a
+    per-edge Python loop is too slow for a frame of 6-10 small tags.
     """
     c = np.asarray(corners, dtype=np.float64)
-    # work on a float crop around the tag (converting the whole frame costs ~1 ms per tag)
+    # work on a float crop around the tag (converting the whole frame per tag is slow)
     a, b = c, c[[1, 2, 3, 0]]  # edge i runs from corner i to corner i + 1
     length = np.sqrt(np.sum((b - a) ** 2, axis=1))
     d = (b - a) / length[:, None]
@@ -126,19 +126,7 @@ def refine_tag_corners(
     w = np.where(ok, contrast / slope, np.nan)
     count = ok.sum(axis=1)
     valid_edge = count >= max(4, m // 2)
-    # line fits: principal direction of each edge's crossings, once more without outliers
-    mean, direction, resid = _fit_lines(found, ok)
-    mad = _masked_median(np.abs(resid), ok)
-    keep = ok & (np.abs(resid) <= np.maximum(3.0 * mad * 1.4826, 0.05)[:, None])
-    refit = (keep.sum(axis=1) >= 4) & (keep.sum(axis=1) < ok.sum(axis=1))
-    if refit.any():
-        mean2, direction2, resid2 = _fit_lines(found, keep)
-        mean = np.where(refit[:, None], mean2, mean)
-        direction = np.where(refit[:, None], direction2, direction)
-        resid = np.where(refit[:, None], resid2, resid)
-        used = np.where(refit[:, None], keep, ok)
-    else:
-        used = ok
+    mean, direction, resid, used = _robust_lines(found, ok)
     residuals = np.sqrt(np.sum(np.where(used, resid**2, 0.0), axis=1) / np.maximum(used.sum(1), 1))
     widths = _masked_median(w, ok)
     contrasts = np.median(contrast, axis=1)
@@ -148,7 +136,30 @@ def refine_tag_corners(
     direction = np.where(valid_edge[:, None], direction, d)
     widths = np.where(valid_edge, widths, np.inf)
     residuals = np.where(valid_edge, residuals, np.inf)
-    # corner i joins edge i-1 and edge i: p0 + s d0 = p1 + u d1 (Cramer's rule, all four)
+    out, parallel = _intersect_edges(mean, direction, c)
+    valid = valid and not bool(parallel.any())
+    return EdgeRefinement(out, widths, cell, contrasts, residuals, valid)
+
+
+def _robust_lines(found: F64, ok: NDArray[np.bool_]) -> tuple[F64, F64, F64, NDArray[np.bool_]]:
+    """Line fits: the principal direction of each edge's crossings, once more without outliers
+    (beyond 3 MADs); (mean, direction, residuals, the crossings used)."""
+    mean, direction, resid = _fit_lines(found, ok)
+    mad = _masked_median(np.abs(resid), ok)
+    keep = ok & (np.abs(resid) <= np.maximum(3.0 * mad * 1.4826, 0.05)[:, None])
+    refit = (keep.sum(axis=1) >= 4) & (keep.sum(axis=1) < ok.sum(axis=1))
+    if not refit.any():
+        return mean, direction, resid, ok
+    mean2, direction2, resid2 = _fit_lines(found, keep)
+    mean = np.where(refit[:, None], mean2, mean)
+    direction = np.where(refit[:, None], direction2, direction)
+    resid = np.where(refit[:, None], resid2, resid)
+    return mean, direction, resid, np.where(refit[:, None], keep, ok)
+
+
+def _intersect_edges(mean: F64, direction: F64, fallback: F64) -> tuple[F64, NDArray[np.bool_]]:
+    """Corner i joins edge i-1 and edge i: p0 + s d0 = p1 + u d1 (Cramer's rule, all four);
+    a corner of two parallel edges keeps `fallback`'s. (corners, parallel)."""
     prev = [3, 0, 1, 2]
     p0, d0, p1, d1 = mean[prev], direction[prev], mean, direction
     det = d0[:, 1] * d1[:, 0] - d0[:, 0] * d1[:, 1]
@@ -156,9 +167,7 @@ def refine_tag_corners(
     parallel = np.abs(det) < 1e-9
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (rhs[:, 1] * d1[:, 0] - rhs[:, 0] * d1[:, 1]) / det
-    out = np.where(parallel[:, None], c, p0 + s[:, None] * d0)
-    valid = valid and not bool(parallel.any())
-    return EdgeRefinement(out, widths, cell, contrasts, residuals, valid)
+    return np.where(parallel[:, None], fallback, p0 + s[:, None] * d0), parallel
 
 
 def _masked_median(values: F64, mask: NDArray[np.bool_]) -> F64:
