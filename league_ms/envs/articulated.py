@@ -442,16 +442,10 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         return carry_goal(s.tcp, obj, rest, height, turn=turn)
 
     def departure(self, s: StepState) -> torch.Tensor:
-        """[N, 3] unit direction (base frame) a transition primitive's rise also moves along:
-        out along the pull axis of a handle bar the TCP is at (within DEPART_RADIUS of it along
-        that axis and vertically, within the bar's length), while that drawer is not Closed;
-        zero elsewhere.
-
-        Why: a Pull can end with the fingers under the bar (a learned one 1 cm over the table),
-        and rising straight up from there dragged the drawer 1-2 cm closed, below
-        `open_extension`: the next skill lost Open(c) before it acted and never passed full
-        verification. Out along the pull axis the fingers can only open the drawer further,
-        up to its travel; a Closed drawer (after a Push) is left alone."""
+        """[N, 3] unit direction (base frame) a primitive's rise also moves along: out along the
+        pull axis of a handle bar the TCP is at, unless that drawer is Closed; else zero. Why:
+        rising straight up from under the bar (a learned Pull's end) dragged the drawer below
+        `open_extension`, so the next skill lost Open(c) before it acted."""
         handles = s.pose[:, self._c_ids]  # [N, C, 7]: handle frames, x = pull axis, y = bar
         local = to_local(handles, s.tcp[:, None, :3])
         half = self.config.cabinet.handle_length / 2 + DEPART_CLEARANCE
