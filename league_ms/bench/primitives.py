@@ -11,7 +11,6 @@ time per run (planning included).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -53,27 +52,13 @@ class BenchPrimitivesConfig:
     progress: bool = True
 
 
-def _error(env: Any, spec: Any, goal: Any, args: torch.Tensor) -> tuple[float, float]:
-    from league_ms.envs.geometry import wrap_angle, yaw_of
-
-    s = env.step_state()
-    if spec.held is None:
-        dp = torch.linalg.norm(s.tcp[0, :3] - goal.tcp_pos[0])
-        da = wrap_angle(yaw_of(s.tcp[:1, 3:]) - goal.tcp_yaw[:1])[0].abs()
-    else:
-        obj = s.pose[0, int(args[0, spec.held])]
-        dp = torch.linalg.norm(obj[:3] - goal.held_pos[0])
-        d = wrap_angle(yaw_of(obj[None, 3:]) - goal.held_yaw[:1])[0].abs()
-        da = torch.minimum(d, (d - math.pi).abs())  # the held objects are half-turn symmetric
-    return 1000.0 * float(dp), math.degrees(float(da))
-
-
 def bench_task(task: str, cfg: BenchPrimitivesConfig) -> list[dict[str, Any]]:
     import tasks as _  # noqa: F401  (registers the envs)
     from league_ms.constants import APPROACH_HEIGHT
     from league_ms.envs.factory import make_task_env
     from league_ms.envs.primitives import make_primitive
     from league_ms.envs.start_pool import CollectConfig, collect_start_states
+    from league_ms.envs.transitions import goal_error
 
     env = make_task_env(task)
     rows = []
@@ -91,7 +76,8 @@ def bench_task(task: str, cfg: BenchPrimitivesConfig) -> list[dict[str, Any]]:
                     args = env.operator_args(env.ground_operator_ids(ids))
                     goal = env.transition_goal(op, args, APPROACH_HEIGHT)
                     prim(env, ids, torch.ones(1, dtype=torch.bool))
-                    errs.append(_error(env, spec, goal, args))
+                    dp, da = goal_error(env, spec, goal, args)
+                    errs.append((1000.0 * dp, da))
                 seconds = time.perf_counter() - t0
                 st = prim.stats
                 prim.close()

@@ -20,8 +20,10 @@ This module is torch only, so task modules and the env base can import it freely
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -138,3 +140,21 @@ def carry_goal(
     tcp_yaw = wrap_angle(yaw_of(tcp[:, 3:]) + turn)
     held_yaw = wrap_angle(yaw_of(held[:, 3:]) + turn)
     return TransitionGoal(goal + turned, tcp_yaw, control.GRIPPER_CLOSED, None, goal, held_yaw)
+
+
+def goal_error(
+    env: Any, spec: TransitionSpec, goal: TransitionGoal, args: torch.Tensor
+) -> tuple[float, float]:
+    """(m, deg) between where env 0's primitive ended and its goal: the TCP for an approach, the
+    held object for a carry (whose yaw counts modulo a half turn: the held objects are
+    half-turn symmetric)."""
+    s = env.step_state()
+    if spec.held is None:
+        dp = torch.linalg.norm(s.tcp[0, :3] - goal.tcp_pos[0])
+        da = wrap_angle(yaw_of(s.tcp[:1, 3:]) - goal.tcp_yaw[:1])[0].abs()
+    else:
+        obj = s.pose[0, int(args[0, spec.held])]
+        dp = torch.linalg.norm(obj[:3] - goal.held_pos[0])
+        d = wrap_angle(yaw_of(obj[None, 3:]) - goal.held_yaw[:1])[0].abs()
+        da = torch.minimum(d, (d - math.pi).abs())
+    return float(dp), math.degrees(float(da))

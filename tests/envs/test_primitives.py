@@ -11,11 +11,10 @@ import torch
 
 from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs.factory import make_task_env
-from league_ms.envs.geometry import wrap_angle, yaw_of
 from league_ms.envs.motion_primitive import MotionPrimitive
 from league_ms.envs.primitives import ScriptedPrimitive, make_primitive
 from league_ms.envs.start_pool import CollectConfig, StartStatePool, collect_start_states
-from league_ms.envs.transitions import TransitionSpec, transition
+from league_ms.envs.transitions import TransitionSpec, goal_error, transition
 
 STATES = 2
 """Start states per operator (different seeds, so different scenes and bindings)."""
@@ -45,20 +44,6 @@ def task(request):
     env.close()
 
 
-def _error(env, spec: TransitionSpec, goal, args) -> tuple[float, float]:
-    """(m, deg) between where the primitive ended and its goal (held object for a carry)."""
-    s = env.step_state()
-    if spec.held is None:
-        dp = torch.linalg.norm(s.tcp[0, :3] - goal.tcp_pos[0])
-        da = wrap_angle(yaw_of(s.tcp[:1, 3:]) - goal.tcp_yaw[:1])[0].abs()
-    else:
-        obj = s.pose[0, int(args[0, spec.held])]
-        dp = torch.linalg.norm(obj[:3] - goal.held_pos[0])
-        d = wrap_angle(yaw_of(obj[None, 3:]) - goal.held_yaw[:1])[0].abs()
-        da = torch.minimum(d, (d - math.pi).abs())  # the held objects are half-turn symmetric
-    return float(dp), math.degrees(float(da))
-
-
 def test_every_task_declares_its_operators_primitives(task) -> None:
     name, env, _ = task
     got = {op: (spec.target, spec.held) for op, spec in env.transitions.items()}
@@ -83,7 +68,7 @@ def test_primitive_ends_within_1cm_5deg_of_its_goal(task, mode) -> None:
                 if spec.held is not None:
                     assert bool(start.grasped[0, int(args[0, spec.held])]), ground
                 reached = prim(env, ids, torch.ones(1, dtype=torch.bool))
-                dp, da = _error(env, spec, goal, args)
+                dp, da = goal_error(env, spec, goal, args)
                 assert bool(reached[0]), f"{name} {ground} ({mode}): not reached {prim.stats}"
                 assert dp <= 0.01 and da <= 5.0, (
                     f"{name} {ground} ({mode}): {dp:.4f} m, {da:.1f} deg"
