@@ -29,7 +29,6 @@ from league_ms.envs.base import (
 from league_ms.envs.geometry import (
     body_z_axis,
     from_local,
-    local_x_axis,
     reduce_angle,
     to_local,
     wrap_angle,
@@ -45,11 +44,11 @@ HANDLE_GRIP = 0.0
 """Gripper command at a handle: half open (3 cm between the fingers), because the bar stands
 only 3 cm off the drawer front and another drawer's handle can be a few centimetres away."""
 
-DEPART_RADIUS = 0.06
-"""A transition primitive whose TCP is this close (m) to a handle bar (along the pull axis and
-vertically) rises out along the pull axis (`ArticulatedTaskEnv.departure`)."""
-DEPART_CLEARANCE = 0.03
-"""...or this far (m) past either end of the bar: the fingers' half width and a margin."""
+AT_BAR_RADIUS = 0.06
+"""A TCP this close (m) to a handle bar (along the pull axis and vertically) is at the bar
+(`ArticulatedTaskEnv.release_grip`)..."""
+AT_BAR_CLEARANCE = 0.03
+"""...within this far (m) past either end of the bar: the fingers' half width and a margin."""
 
 # --------------------------------------------------------------------------------------------
 # The skill contract shared by the drawer tasks (docs/skill_contract.md)
@@ -441,26 +440,26 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         turn = wrap_angle(wrist_neutral_yaw(tcp_yaw + turn, math.pi, rest) - tcp_yaw)
         return carry_goal(s.tcp, obj, rest, height, turn=turn)
 
-    def departure(self, s: StepState) -> torch.Tensor:
-        """[N, 3] unit direction (base frame) a primitive's rise also moves along: out along the
-        pull axis of a handle bar the TCP is at, unless that drawer is Closed; else zero. Why:
-        rising straight up from under the bar (a learned Pull's end) dragged the drawer below
-        `open_extension`, so the next skill lost Open(c) before it acted."""
-        handles = s.pose[:, self._c_ids]  # [N, C, 7]: handle frames, x = pull axis, y = bar
+    def _at_bar(self, s: StepState) -> tuple[torch.Tensor, torch.Tensor]:
+        """([N, C] bool: the TCP is at c's handle bar, [N, C, 7] the handle frames: x = pull
+        axis, y = along the bar)."""
+        handles = s.pose[:, self._c_ids]
         local = to_local(handles, s.tcp[:, None, :3])
-        half = self.config.cabinet.handle_length / 2 + DEPART_CLEARANCE
+        half = self.config.cabinet.handle_length / 2 + AT_BAR_CLEARANCE
         at_bar = (
-            (local[..., 0].abs() < DEPART_RADIUS)
-            & (local[..., 2].abs() < DEPART_RADIUS)
+            (local[..., 0].abs() < AT_BAR_RADIUS)
+            & (local[..., 2].abs() < AT_BAR_RADIUS)
             & (local[..., 1].abs() < half)
-            & (s.extra["ext"] > self.config.closed_extension)
         )
-        rows = torch.arange(handles.shape[0], device=handles.device)
-        k = at_bar.float().argmax(dim=-1)
-        out = local_x_axis(handles[rows, k, 3:]).clone()
-        out[:, 2] = 0.0
-        out = out / out.norm(dim=-1, keepdim=True).clamp(min=1e-9)
-        return torch.where(at_bar.any(dim=-1)[:, None], out, torch.zeros_like(out))
+        return at_bar, handles
+
+    def release_grip(self, s: StepState) -> torch.Tensor:
+        """[N] the widest gripper command a primitive opens to before it has risen off the TCP's
+        handle bar: `HANDLE_GRIP` at a bar, else fully open (1). Why: the bar stands 3 cm off
+        the drawer front, so fingers opened wide there push the drawer in (an open drawer lost
+        Open before Pick acted), and fingers still closed on it drag it along as they rise."""
+        at_bar, _ = self._at_bar(s)
+        return torch.where(at_bar.any(dim=-1), HANDLE_GRIP, 1.0)
 
     def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         handle = s.take(s.pose, args[:, :1])[:, 0]

@@ -26,10 +26,11 @@ import torch
 from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
 from league_ms.envs.primitives import (
+    OPEN_STEPS,
     PrimitiveStats,
     ScriptedPrimitive,
     _args,
-    departure,
+    release_grip,
     run_to_end,
 )
 from league_ms.envs.transitions import SAFE_HEIGHT, TransitionGoal
@@ -39,8 +40,17 @@ LIFT = 0.05
 SAFE_HEIGHT rises as far."""
 LIFT_STEPS = 12
 """...within at most this many control steps."""
-OPEN_STEPS = 8
-"""An approach first opens the gripper for this many steps where it holds it more closed."""
+
+
+def _toward_tcp(env: Any) -> torch.Tensor:
+    """[N, 3] position actions that move the controller's target onto the measured TCP. Why: a
+    Pull that ended pulling against the drawer leaves the target 1-2 cm out, and holding that
+    target while the gripper opens drags the drawer out (the pod in it moved 1.5 cm)."""
+    target = env.arm_target()
+    tcp = env.step_state().tcp[:, :3]
+    if target is None:
+        return torch.zeros_like(tcp)
+    return ((tcp - target[0]) / control.POS_SCALE).clamp(-1.0, 1.0)
 
 
 def goal_matrices(env: Any, goal: TransitionGoal) -> np.ndarray:
@@ -80,6 +90,10 @@ class _MotionRun:
     opening: np.ndarray
     """The approach opens the gripper first (it holds it more closed than the goal's)."""
     grip: np.ndarray
+    """The gripper command while the approach opens and lifts (capped by the task's
+    `release_grip` at a handle bar)..."""
+    goal_grip: np.ndarray
+    """...and while it moves: its goal's."""
     futures: dict[int, cf.Future]
     samples: dict[int, np.ndarray]
     target: dict[int, np.ndarray]
@@ -130,6 +144,7 @@ class MotionPrimitive:
                 np.zeros(n),
                 np.zeros(n, dtype=bool),
                 np.zeros(n),
+                np.zeros(n),
                 {},
                 {},
                 {},
@@ -173,9 +188,11 @@ class MotionPrimitive:
             r.opening[idx] = False
         else:
             grip = env.transition_goal(self.operator, _args(env, op_ids), self.height).grip
+            first = np.minimum(grip, release_grip(env, s).cpu().numpy())
             hold = env.gripper_hold_action().cpu().numpy()
-            r.grip[idx] = grip
-            r.opening[idx] = hold[idx] < grip - 0.1
+            r.grip[idx] = first[idx]
+            r.goal_grip[idx] = grip
+            r.opening[idx] = hold[idx] < first[idx] - 0.1
             r.lift[idx] = r.z0[idx] < SAFE_HEIGHT
         self.stats.runs += len(idx)
         self._advance(env)
@@ -193,9 +210,8 @@ class MotionPrimitive:
             opening = torch.as_tensor(prep & self._still_opening(r), device=dev)
             lifting = torch.as_tensor(prep & ~self._still_opening(r) & r.lift, device=dev)
             action[:, 2] = torch.where(lifting, 0.25, 0.0)  # 2.5 cm per step at most
-            if lifting.any():  # and out, off a handle bar it may be under
-                away = departure(env)[:, :2]
-                action[:, :2] = torch.where(lifting[:, None], 0.25 * away, action[:, :2])
+            if opening.any():  # in place: where the TCP is, not the controller's target
+                action[:, :3] = torch.where(opening[:, None], _toward_tcp(env), action[:, :3])
             if not self._carry(env):
                 grip = torch.as_tensor(r.grip, dtype=torch.float32, device=dev)
                 action[:, 4] = torch.where(opening | lifting, grip, action[:, 4])
@@ -208,6 +224,9 @@ class MotionPrimitive:
             mask = torch.zeros(n, dtype=torch.bool, device=dev)
             mask[torch.as_tensor(moving, device=dev)] = True
             env.drive_arm_joints(mask, torch.as_tensor(q, device=dev))
+            if not self._carry(env):  # off the bar now: open to the goal's grip
+                goal_grip = torch.as_tensor(r.goal_grip, dtype=torch.float32, device=dev)
+                action[:, 4] = torch.where(mask, goal_grip, action[:, 4])
         if self.fallback is not None and (r.stage == _FALLBACK).any():
             fb = torch.as_tensor(r.stage == _FALLBACK, device=dev)
             action = torch.where(fb[:, None], self.fallback.act(env), action)

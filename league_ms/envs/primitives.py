@@ -91,23 +91,47 @@ def run_to_end(primitive: Any, env: Any, op_ids: torch.Tensor, mask: torch.Tenso
 # Scripted: waypoints on the 5-DoF controller
 
 
-def departure(env: Any, s: Any = None) -> torch.Tensor:
-    """[N, 3] direction a primitive's first rise also moves along: the task's `departure(s)`
-    (off a handle bar the TCP may be under, in the drawer tasks), zero where it has none."""
+OPEN_STEPS = 8
+"""An approach first opens the gripper, in place, for this many control steps where it holds it
+more closed than its goal's grip (both primitives)."""
+
+
+def release_grip(env: Any, s: Any = None) -> torch.Tensor:
+    """[N] the widest gripper command a primitive opens to before its first rise: the task's
+    `release_grip(s)` (half open at a handle bar, in the drawer tasks), fully open (1) else."""
     s = s if s is not None else env.step_state()
-    if not hasattr(env, "departure"):
-        return torch.zeros_like(s.tcp[:, :3])
-    return env.departure(s)
+    if not hasattr(env, "release_grip"):
+        return torch.ones_like(s.tcp[:, 0])
+    return env.release_grip(s)
 
 
 class _GoalWaypoints(WaypointController):
-    """Rise to the transit height, move over the goal, descend onto it, hold (phase 3)."""
+    """Release (an approach opening the gripper in place), rise to the transit height, move over
+    the goal, descend onto it, hold (phase 3)."""
 
     def __init__(
         self, env: Any, operator: str, height: float, config: ScriptedSkillConfig | None = None
     ) -> None:
         super().__init__(env, config)
         self.operator, self.height = operator, height
+        n = env.num_envs
+        self._opening = torch.zeros(n, dtype=torch.bool, device=env.device)
+        self._opened_steps = torch.zeros(n, dtype=torch.long, device=env.device)
+
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        super().reset(mask)
+        fresh = torch.ones_like(self._opening) if mask is None else mask
+        self._opened_steps[fresh] = -1  # the first phases() call decides whether to open
+
+    def _releasing(self, grip: torch.Tensor) -> torch.Tensor:
+        """[N] bool: envs still opening the gripper before they rise. Why: a gripper closed on a
+        handle bar (a robot's binary gripper after Push, a learned Pull or Push) that opens
+        while it rises drags the bar up and the drawer out (7.7 -> 13 mm, past Closed)."""
+        fresh = self._opened_steps < 0
+        hold = self.env.gripper_hold_action()
+        self._opening = torch.where(fresh, hold < grip - 0.1, self._opening)
+        self._opened_steps = torch.where(fresh, 0, self._opened_steps + 1)
+        return self._opening & (self._opened_steps < OPEN_STEPS)
 
     def phases(self, s: Any, args: torch.Tensor) -> list[Phase]:
         c = self.cfg
@@ -115,14 +139,19 @@ class _GoalWaypoints(WaypointController):
         transit = g.transit_z
         if transit is None:
             transit = torch.full_like(g.tcp_yaw, c.safe_height)
-        rise = self._hold(s).clone()
+        hold = self._hold(s)
+        first_grip = torch.minimum(torch.full_like(g.tcp_yaw, g.grip), release_grip(self.env, s))
+        releasing = self._releasing(first_grip)
+        rise = hold.clone()
         rise[:, 2] = torch.maximum(rise[:, 2], transit)
-        rise[:, :2] += 2 * c.max_step * departure(self.env, s)[:, :2]  # re-read every step
+        # in place = where the TCP is, not the controller's target: a Pull that ended pulling
+        # against the drawer left its target 1-2 cm out, and holding that dragged the drawer out
+        rise = torch.where(releasing[:, None], s.tcp[:, :3], rise)
         high = g.tcp_pos.clone()
         high[:, 2] = torch.maximum(high[:, 2], transit)
         _, ctrl_yaw = self.controller_target()
         return [
-            Phase(rise, ctrl_yaw, g.grip, 0.02, yaw_tol=_ANY_YAW),
+            Phase(rise, ctrl_yaw, first_grip, 0.02, yaw_tol=_ANY_YAW, wait=releasing),
             Phase(high, g.tcp_yaw, g.grip, 0.01),
             Phase(g.tcp_pos, g.tcp_yaw, g.grip, 0.004, dwell=3, max_step=c.max_step / 2),
             Phase(self._hold(s), g.tcp_yaw, g.grip, 1.0),

@@ -74,8 +74,8 @@ class Phase:
     """[N, 3] TCP goal position."""
     yaw: torch.Tensor
     """[N] TCP goal yaw."""
-    grip: float
-    """+1 open, -1 closed (held during the phase)."""
+    grip: float | torch.Tensor
+    """+1 open, -1 closed (held during the phase); a float or [N] per env."""
     tol: float
     """Position tolerance (m)."""
     dwell: int = 1
@@ -84,6 +84,8 @@ class Phase:
     """Per-step displacement limit; None = the config's max_step."""
     yaw_tol: float | None = None
     """Yaw tolerance (rad); None = the config's yaw_tol."""
+    wait: torch.Tensor | None = None
+    """[N] bool: envs that may not leave this phase yet, reached or not (None = none)."""
 
 
 class WaypointController:
@@ -129,7 +131,7 @@ class WaypointController:
         pos = torch.stack([p.pos for p in phases])[ph, ar]
         yaw = torch.stack([p.yaw.expand(n) for p in phases])[ph, ar]
         dev = s.pose.device
-        grip = torch.tensor([p.grip for p in phases], device=dev)[ph]
+        grip = torch.stack([torch.as_tensor(p.grip, device=dev).expand(n) for p in phases])[ph, ar]
         tol = torch.tensor([p.tol for p in phases], device=dev)[ph]
         dwell = torch.tensor([p.dwell for p in phases], device=dev)[ph]
         step = torch.tensor([p.max_step or self.cfg.max_step for p in phases], device=dev)[ph]
@@ -138,6 +140,9 @@ class WaypointController:
         reached = (torch.linalg.norm(pos - tcp_p, dim=-1) < tol) & (
             wrap_angle(yaw - tcp_yaw).abs() < yaw_tol
         )
+        no_wait = torch.zeros(n, dtype=torch.bool, device=dev)
+        wait = torch.stack([no_wait if p.wait is None else p.wait for p in phases])[ph, ar]
+        reached = reached & ~wait
         self.timer = torch.where(reached, self.timer + 1, torch.zeros_like(self.timer))
         advance = (self.timer >= dwell) & (self.phase < last)
         self.phase = self.phase + advance.long()

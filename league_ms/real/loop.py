@@ -82,6 +82,11 @@ class RealLoopConfig:
     """How many times the checks may run on one trajectory while it is being slowed down."""
     start_tolerance: float = 0.05
     """Largest distance (rad, any joint) between a trajectory's start and the robot's joints."""
+    follow_through: int = 5
+    """Control steps a skill keeps acting in the simulator after its effects first hold, for as
+    long as they go on holding; the trajectory ends at the last step they held. Why: a skill
+    stopped the step its effect classifier flips leaves the world at the threshold (a Push at
+    9.6 mm against Closed's 10 mm), and the robot's replay of it landed on the wrong side."""
     out_dir: Path | None = None
     """Where trajectories, annotated images and report.json go (None: nothing is written)."""
 
@@ -98,6 +103,10 @@ class RealLoopConfig:
             )
         if self.frames is not None and self.frames < 1:
             raise ValueError(f"RealLoopConfig.frames must be >= 1, got {self.frames}")
+        if self.follow_through < 0:
+            raise ValueError(
+                f"RealLoopConfig.follow_through must be >= 0, got {self.follow_through}"
+            )
 
 
 @dataclass
@@ -222,7 +231,9 @@ class RealLoop:
         self.robot = robot
         self.bindings = bindings
         self.config = config or RealLoopConfig()
-        self.runner = SimSkillRunner(self.env, skills, self.config.execution)
+        self.runner = SimSkillRunner(
+            self.env, skills, self.config.execution, follow_through=self.config.follow_through
+        )
         self.on_step = on_step
         """Called after every step (progress display)."""
         self.on_sync = on_sync

@@ -77,6 +77,10 @@ class TrajectoryRecorder:
     def steps(self) -> int:
         return max(0, len(self.t) - 1)
 
+    def truncate(self, steps: int) -> None:
+        """Keep the samples of the first `steps` steps (and the one before them)."""
+        del self.t[steps + 1 :], self.q[steps + 1 :], self.gripper[steps + 1 :]
+
     def trajectory(self, **meta: Any) -> JointTrajectory:
         """What was recorded so far (the first sample is the state before the first step)."""
         return JointTrajectory(

@@ -46,9 +46,16 @@ class SimSkillRunner:
     """Runs single ground operators of `env` (num_envs = 1) with the given skill policies."""
 
     def __init__(
-        self, env: Any, skills: Mapping[str, SkillPolicy], config: ExecutionConfig | None = None
+        self,
+        env: Any,
+        skills: Mapping[str, SkillPolicy],
+        config: ExecutionConfig | None = None,
+        follow_through: int = 0,
     ) -> None:
         self.env = env.unwrapped
+        self.follow_through = follow_through
+        """Steps the skill keeps acting after its effects first hold, while they hold
+        (`RealLoopConfig.follow_through`); the trajectory ends at the last step they held."""
         if self.env.num_envs != 1:
             raise ValueError(f"SimSkillRunner drives one env, got num_envs={self.env.num_envs}")
         self.skills = dict(skills)
@@ -77,7 +84,15 @@ class SimSkillRunner:
                 env.step(skill.act(env, ids, mask).to(env.device))
                 t += 1
                 held = bool(env.effects_hold(ids)[0])
-        reached = env.symbolic_state(0)
+            reached = env.symbolic_state(0)
+            kept = rec.steps
+            for _ in range(self.follow_through if held else 0):
+                env.step(skill.act(env, ids, mask).to(env.device))
+                if not bool(env.effects_hold(ids)[0]):
+                    break
+                t += 1
+                reached, kept = env.symbolic_state(0), rec.steps
+            rec.truncate(kept)
         if not held:
             reason = "horizon"
         elif cfg.verify == "full" and not expected <= reached:

@@ -79,8 +79,10 @@ def test_dry_run_from_recorded_images(stack_world, tmp_path):
     assert report["status"] == "MAX_STEPS" and report["executed_skills"] == ["Pick(cube1, table)"]
     first = report["steps"][0]
     assert first["execution"]["robot"] == "dry-run" and first["confirmed"] is False
-    # the images still show cube1 on the table, where the fingers now close around it
-    assert first["unexpected_after"] == ["On(cube1, table)"]
+    # the images still show cube1 on the table, and the fingers that closed around it there
+    # have lifted on (the skill's follow-through past Holding): nothing in the hand
+    assert first["unexpected_after"] == ["HandEmpty()", "On(cube1, table)"]
+    assert first["missing_after"] == ["Clear(table)", "Holding(cube1)"]
     assert JointTrajectory.from_json(out / "step_00_Pick_cube1_table.json").duration > 1.0
 
 

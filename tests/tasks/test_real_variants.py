@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import pytest
 import torch
 
 import tasks  # noqa: F401  (registers the envs)
 from league_ms.envs.base import load_task_symbols
+from league_ms.envs.primitives import make_primitive
 from tasks.stack_at_target import PDDL_DIR as STACK_DIR
 from tasks.stack_three_at_target import PDDL_DIR as STACK_THREE_DIR
 from tasks.stow_hammer import PDDL_DIR as STOW_HAMMER_DIR
@@ -15,6 +18,11 @@ from tasks.stow_object import PDDL_DIR as STOW_OBJECT_DIR
 from tests.tasks.helpers import run_oracle_plan
 
 HOLD = torch.tensor([[0.0, 0.0, 0.0, 0.0, 1.0]])
+
+AFTER_ROBOT_PUSH = Path(__file__).parent / "data" / "stow_object_after_push.pt"
+"""The synced simulator at the start of Pull(cabinet1) in the StowObject dry run (simulator as
+the robot, seed 0), after the robot's Push(cabinet0): the drawer 7.8 mm out (Closed below 10
+mm), the gripper closed on its bar as the robot's binary gripper leaves it."""
 
 
 def make(env_id: str, goal: str = "train") -> gym.Env:
@@ -142,6 +150,26 @@ def test_stow_object_resets_and_scripted_training_goal() -> None:
         assert bool(result.success.all()) and result.task_progress.item() == 1.0
     finally:
         e.close()
+
+
+@pytest.mark.parametrize("mode", ["scripted", "motion"])
+def test_stow_object_primitive_off_a_pushed_drawer_leaves_it_closed(mode: str) -> None:
+    """Opening the closed gripper while rising dragged the bar up and the drawer out to 13 mm
+    (Pull(cabinet1) then failed on side effects); the primitive now opens it in place, half
+    open, before it rises."""
+    env = make("StowObject-v0")
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.set_state_dict(torch.load(AFTER_ROBOT_PUSH, weights_only=False)[0])
+    assert "Closed(cabinet0)" in {str(a) for a in u.symbolic_state(0)}
+    op = next(o for o in u.ground_operators if str(o) == "Pull(cabinet1)")
+    reached = make_primitive(u, "Pull", mode)(
+        u, u.ground_operator_ids(op), torch.ones(1, dtype=torch.bool)
+    )
+    assert bool(reached.all())
+    atoms = {str(a) for a in u.symbolic_state(0)}
+    env.close()
+    assert "Closed(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
 
 
 @pytest.mark.slow

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import gymnasium as gym
@@ -10,7 +9,7 @@ import pytest
 import torch
 
 import tasks  # noqa: F401  (registers the envs)
-from league_ms.envs.geometry import quat_apply
+from league_ms.envs.articulated import HANDLE_GRIP
 from league_ms.envs.primitives import make_primitive
 from league_ms.envs.scripted import execute_plan
 from league_ms.symbolic.structs import GroundOperator
@@ -339,26 +338,19 @@ def _under_the_bar_after_a_pull(env) -> float:
     return float(u.extensions()[0, 0])
 
 
-def test_departure_points_out_along_the_pull_axis_at_an_unclosed_drawer_only(env) -> None:
+def test_release_grip_is_half_open_at_a_handle_bar_only(env) -> None:
     u = env.unwrapped
     _under_the_bar_after_a_pull(env)
-    s = u.step_state()
-    pull = quat_apply(s.pose[:, u.object_index["cabinet0"], 3:], torch.tensor([[1.0, 0, 0]]))
-    assert torch.allclose(u.departure(s)[:, :2], pull[:, :2] / pull[:, :2].norm(), atol=1e-5)
-    assert float(u.departure(s)[0, 2]) == 0.0
-    closed = s.extra["ext"].clone()
-    closed[:, 0] = 0.0  # the same pose at a Closed drawer (after a Push): left alone
-    at_closed = dataclasses.replace(s, extra={**s.extra, "ext": closed})
-    assert torch.equal(u.departure(at_closed), torch.zeros(1, 3))
+    assert torch.equal(u.release_grip(u.step_state()), torch.tensor([HANDLE_GRIP]))
     env.reset(seed=3)  # the TCP far from both handles
-    assert torch.equal(u.departure(u.step_state()), torch.zeros(1, 3))
+    assert torch.equal(u.release_grip(u.step_state()), torch.ones(1))
 
 
 @pytest.mark.parametrize("mode", ["scripted", "motion"])
 def test_the_next_primitive_does_not_push_an_opened_drawer_back(env, mode: str) -> None:
     """Rising from under the bar dragged the drawer 1-2 cm closed (a learned Pull's end: the
-    next skill lost Open(cabinet0) before it acted); the primitive now rises out along the pull
-    axis, which can only open the drawer further."""
+    next skill lost Open(cabinet0) before it acted); the primitive now opens the gripper in
+    place, half open, before it rises."""
     u = env.unwrapped
     before = _under_the_bar_after_a_pull(env)
     pick = u.ground_operator_ids(ground(u, "Pick(hammer0)"))
