@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import cv2
@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from league_ms.perception.apriltag_lib import AprilTagLibrary
 from league_ms.perception.camera import CameraModel
 from league_ms.perception.corners import refine_tag_corners
+from league_ms.perception.deblur import MotionBlur, estimate_motion_blur, wiener_deconvolve
 from league_ms.perception.errors import ImageError
 from league_ms.perception.geometry import F64, rotation_angle_deg, transform_from_rvec_tvec
 from league_ms.perception.tags import (
@@ -113,6 +114,25 @@ class DetectorConfig:
     poses 1.2-3 deg off came from tags at 0.32 and 0.47); with them, 0.3 lost no accuracy on
     the hard bench and found 14 more blurred object-frames of 239."""
 
+    deblur: bool = False
+    """When an expected object is not found in a motion-blurred frame, measure the blur on the
+    decoded tags (`league_ms.perception.deblur`), undo it by Wiener deconvolution around the
+    tags seen and detect there again (`TagDetector.detect_deblurred`; `Perceiver.observe` calls
+    it). Small tags blurred over 2+ cells rarely decode, a larger tag of the same frame does."""
+    deblur_min_px: float = 2.0
+    """Deconvolve only when the measured motion stroke is at least this long (px): sharp frames
+    measure <= 1.5-2 on the bench, and shorter blur costs few decodes."""
+    deblur_max_px: float = 9.0
+    """Longest motion stroke searched (px); longer blur is measured as this and not undone."""
+    deblur_nsr: float = 0.01
+    """Wiener noise-to-signal power ratio: larger smooths the deconvolved image more."""
+    deblur_ref_min_side_px: float = 20.0
+    """Tags used to measure the blur: accepted tags at least this large (shortest edge, px);
+    smaller ones give a noisy direction."""
+    deblur_roi_sides: float = 3.0
+    """Region deconvolved around each decoded tag, in its sizes either side: reaches the other
+    faces of its cube and the cube stacked on or under it (a 4 cm cube is 1.7 side tags)."""
+
     def __post_init__(self) -> None:
         if self.family != FAMILY:
             raise ValueError(
@@ -147,6 +167,18 @@ class DetectorConfig:
                 "DetectorConfig.max_reprojection_error_px must be positive, got "
                 f"{self.max_reprojection_error_px}"
             )
+        for name in ("deblur_nsr", "deblur_roi_sides", "deblur_ref_min_side_px"):
+            if not getattr(self, name) > 0:
+                raise ValueError(
+                    f"DetectorConfig.{name} must be positive, got {getattr(self, name)}"
+                )
+        if not 1.0 < self.deblur_min_px <= self.deblur_max_px <= 20.0:
+            raise ValueError(
+                "DetectorConfig: need 1 < deblur_min_px <= deblur_max_px <= 20, got "
+                f"{self.deblur_min_px} and {self.deblur_max_px}"
+            )
+        if self.deblur and not self.refine_corners:
+            raise ValueError("DetectorConfig.deblur needs refine_corners (its blur gates)")
 
 
 class RejectReason(enum.Enum):
@@ -195,6 +227,10 @@ class TagDetection:
     ambiguous: bool = False
     """Its two IPPE poses explain the corners almost equally well (`min_ambiguity_ratio`): alone
     it cannot tell a tilt from its mirror image."""
+    image_corners: F64 | None = None
+    """(4, 2) refined corners in the (distorted) image, `tag_corners` order."""
+    deblurred: bool = False
+    """Detected in a deconvolved region (`TagDetector.detect_deblurred`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,6 +253,12 @@ class FrameDetections:
     camera: CameraModel = field(repr=False)
     noise_sigma: float = 0.0
     """Estimated sensor noise of the image, grey levels (0 when not estimated)."""
+    gray: NDArray[np.uint8] | None = field(default=None, repr=False)
+    """The grey image detected (kept for `TagDetector.detect_deblurred`)."""
+    decoded: tuple[F64, ...] = field(default=(), repr=False)
+    """(4, 2) image corners of every decoded quad, accepted or not (where to look again)."""
+    motion_blur: MotionBlur | None = None
+    """The blur measured and undone by `TagDetector.detect_deblurred` (None: not attempted)."""
 
     @cached_property
     def by_id(self) -> dict[int, TagDetection]:
@@ -327,6 +369,60 @@ class TagDetector:
             (self.camera.width, self.camera.height),
             self.camera,
             noise,
+            gray,
+            tuple(np.asarray(r.corners, dtype=np.float64) for r in raw),
+        )
+
+    def detect_deblurred(self, first: FrameDetections) -> FrameDetections | None:
+        """A second pass over `first`'s image with its motion blur undone around the decoded
+        tags; None when `deblur` is off, no tag can measure the blur, or the blur is below
+        `deblur_min_px`. Tags accepted in the deconvolved regions replace their first-pass
+        detections; the others are kept."""
+        c = self.config
+        gray = first.gray
+        if not c.deblur or gray is None or not first.decoded:
+            return None
+        refs = [
+            (d.tag_id, d.image_corners)
+            for d in first.detections
+            if d.image_corners is not None and d.side_px >= c.deblur_ref_min_side_px
+        ]
+        blur = estimate_motion_blur(gray, refs, c.tag_source, c.deblur_max_px) if refs else None
+        if blur is None or blur.length_px < c.deblur_min_px:
+            return None
+        radius = int(np.ceil(c.deblur_max_px / 2.0)) + 1
+        kernel = blur.kernel(radius)
+        sharp = gray.copy()
+        found: dict[int, TagDetection] = {}
+        seen: dict[int, RejectedTag] = {}
+        for x0, y0, x1, y1 in _regions(first.decoded, c.deblur_roi_sides, gray.shape):
+            roi = wiener_deconvolve(gray[y0:y1, x0:x1], kernel, c.deblur_nsr)
+            sharp[y0:y1, x0:x1] = roi
+            # deconvolution amplifies the sensor noise: keep libapriltag's quad search as fast
+            # as on the blurred frame (`noise_white_black_factor`)
+            noise = estimate_noise(roi, 2) if c.noise_white_black_factor > 0 else 0.0
+            self._detector.set_min_white_black_diff(
+                max(c.min_white_black_diff, round(c.noise_white_black_factor * noise))
+            )
+            raw = self._detector.detect(roi)
+            counts = Counter(int(r.tag_id) for r in raw)
+            for r in raw:
+                tid = int(r.tag_id)
+                r.corners = np.asarray(r.corners, dtype=np.float64) + np.array([x0, y0])
+                outcome = self._process(r, tid, counts[tid], sharp)
+                if isinstance(outcome, TagDetection):
+                    found[tid] = replace(outcome, deblurred=True)
+                else:
+                    seen.setdefault(tid, outcome)
+        if not found:
+            return replace(first, motion_blur=blur)
+        accepted = {d.tag_id: d for d in first.detections} | found
+        rejected = tuple(r for r in first.rejected if r.tag_id not in accepted)
+        return replace(
+            first,
+            detections=tuple(accepted[t] for t in sorted(accepted)),
+            rejected=rejected,
+            motion_blur=blur,
         )
 
     def _process(
@@ -385,6 +481,7 @@ class TagDetector:
             blur_px=blur_px,
             contrast_ratio=ratio_c,
             ambiguous=bool(ambiguous),
+            image_corners=raw_corners,
         )
 
     def _decode_gates(self, r, tid: int, count: int) -> RejectedTag | None:
@@ -439,3 +536,30 @@ class TagDetector:
                 f"/ strongest {ref.contrast_ratio:.2f} < {c.min_contrast_ratio})",
             )
         return ref.corners, blur, blur_px, ref.contrast_ratio
+
+
+def _regions(
+    quads: tuple[F64, ...], sides: float, shape: tuple[int, ...]
+) -> list[tuple[int, int, int, int]]:
+    """(x0, y0, x1, y1) image regions `sides` tag sizes around each quad, overlapping ones
+    merged (one deconvolution and one detection per region)."""
+    h, w = shape[:2]
+    boxes = []
+    for q in quads:
+        lo, hi = q.min(0), q.max(0)
+        m = sides * float(np.max(hi - lo))
+        boxes.append([max(lo[0] - m, 0), max(lo[1] - m, 0), min(hi[0] + m, w), min(hi[1] + m, h)])
+    merged = True
+    while merged and len(boxes) > 1:
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
+                    boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    del boxes[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [(int(b[0]), int(b[1]), int(np.ceil(b[2])), int(np.ceil(b[3]))) for b in boxes]

@@ -29,9 +29,17 @@ class Perceiver:
         return self.detector.detect(image)
 
     def observe(self, image: NDArray) -> FrameEstimate:
-        """One frame's per-object estimates (no temporal filtering)."""
+        """One frame's per-object estimates (no temporal filtering). With `detector.deblur`, a
+        frame where some configured object is not found is looked at again with its motion blur
+        undone around the tags seen (`TagDetector.detect_deblurred`)."""
         c = self.config
-        return estimate_frame(self.detect(image), c.objects, c.drawers, c.fusion, c.support)
+        detections = self.detect(image)
+        estimate = estimate_frame(detections, c.objects, c.drawers, c.fusion, c.support)
+        if c.detector.deblur and estimate.missing:
+            again = self.detector.detect_deblurred(detections)
+            if again is not None and again.detections != detections.detections:
+                estimate = estimate_frame(again, c.objects, c.drawers, c.fusion, c.support)
+        return estimate
 
     def new_filter(self) -> TemporalFilter:
         c = self.config

@@ -1,0 +1,189 @@
+"""Motion blur of a frame measured on its decoded tags, and Wiener deconvolution of image regions.
+
+Camera motion blurs a whole frame with one kernel: a short straight stroke. Small tags blurred
+over 2+ of their cells do not decode, but a larger tag of the same frame usually does, and its
+appearance is then known exactly: the printed bitmap, warped by the homography of its corners.
+`estimate_motion_blur` fits the stroke (length, direction) that turns that sharp rendering into
+the observed pixels (per tag a free grey-level gain and offset; several tags add their costs), by
+a coarse-to-fine search over a bank of stroke kernels whose costs all come from one normal-
+equation matrix per tag. `wiener_deconvolve` then undoes the stroke in a region of the frame,
+where the detector looks again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from league_ms.perception.geometry import F64
+from league_ms.perception.tags import BLACK_CELLS, TAG36H11_CELLS, TagSource, tag_bitmap
+
+_BITMAP_CELL_PX = 8
+"""Pixels per cell of the bitmap the sharp reference is warped from."""
+
+
+def stroke_kernel(length: float, angle_rad: float, radius: int) -> NDArray[np.float32]:
+    """(2r+1, 2r+1) normalised kernel of a straight motion of `length` px at `angle_rad`,
+    centred (its centroid is the middle pixel), anti-aliased by bilinear splatting."""
+    n = 2 * radius + 1
+    k = np.zeros((n, n), np.float32)
+    m = max(int(np.ceil(length * 8)), 1)
+    t = ((np.arange(m) + 0.5) / m - 0.5) * length
+    x, y = radius + t * np.cos(angle_rad), radius + t * np.sin(angle_rad)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - x0).astype(np.float32), (y - y0).astype(np.float32)
+    for dx, dy, w in (
+        (0, 0, (1 - fx) * (1 - fy)),
+        (1, 0, fx * (1 - fy)),
+        (0, 1, (1 - fx) * fy),
+        (1, 1, fx * fy),
+    ):
+        np.add.at(k, (np.clip(y0 + dy, 0, n - 1), np.clip(x0 + dx, 0, n - 1)), w)
+    return k / k.sum()
+
+
+@lru_cache(maxsize=64)
+def _bitmap(tag_id: int, source: TagSource) -> NDArray[np.float32]:
+    return tag_bitmap(tag_id, source, _BITMAP_CELL_PX).astype(np.float32) / 255.0
+
+
+@dataclass(frozen=True)
+class MotionBlur:
+    """A frame's motion blur: a straight stroke of `length_px` at `angle_rad` (image x to y)."""
+
+    length_px: float
+    angle_rad: float
+    rms: float
+    """RMS residual of the fit, grey levels."""
+    tags: int
+    """How many tags the fit used."""
+
+    def kernel(self, radius: int) -> NDArray[np.float32]:
+        return stroke_kernel(self.length_px, self.angle_rad, radius)
+
+
+class _TagSystem:
+    """Normal equations of one tag: pixels of its rendered sharp appearance around each pixel
+    (im2col over the kernel footprint) against the observed grey levels."""
+
+    def __init__(self, gray: NDArray[np.uint8], corners: F64, tag_id: int, source: TagSource, r):
+        self.ok = False
+        cp = _BITMAP_CELL_PX
+        lo, hi = cp - 0.5, (BLACK_CELLS + 1) * cp - 0.5
+        src = np.array([[lo, lo], [hi, lo], [hi, hi], [lo, hi]], np.float32)
+        H = cv2.getPerspectiveTransform(src, np.asarray(corners, np.float32))
+        e = TAG36H11_CELLS * cp - 0.5
+        outer = np.array([[[-0.5, -0.5], [e, -0.5], [e, e], [-0.5, e]]], np.float32)
+        ring = cv2.perspectiveTransform(outer, H)[0]
+        x0, y0 = np.floor(ring.min(0)).astype(int) - r - 1
+        x1, y1 = np.ceil(ring.max(0)).astype(int) + r + 2
+        h, w = gray.shape
+        if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+            return
+        T = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ H
+        ref = cv2.warpPerspective(
+            _bitmap(tag_id, source), T, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderValue=-1
+        )
+        # only pixels whose whole kernel footprint lies on the tag and its white ring: what
+        # lies beyond the ring (the object's face) is unknown
+        foot = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+        valid = cv2.erode((ref >= 0).astype(np.uint8), foot) > 0
+        ys, xs = np.nonzero(valid)
+        if len(ys) < foot.size:
+            return
+        ref = np.where(ref < 0, 0.5, ref).astype(np.float32)
+        offs = np.arange(-r, r + 1)
+        A = ref[ys[:, None, None] - offs[:, None], xs[:, None, None] - offs[None, :]]
+        A = A.reshape(len(ys), -1).astype(np.float64)
+        b = gray[y0:y1, x0:x1][ys, xs].astype(np.float64)
+        # OpenCV's products, not numpy's: they keep to cv2.setNumThreads (OpenBLAS spins up its
+        # own threads, which cost 5-10x the CPU time on a shared core)
+        self.G = cv2.mulTransposed(A, True)
+        self.a1 = A.sum(0)
+        self.ab = cv2.gemm(A, b[:, None], 1.0, None, 0.0, flags=cv2.GEMM_1_T).ravel()
+        self.n, self.b1, self.bb = float(len(b)), float(b.sum()), float(b @ b)
+        self.ok = True
+
+    def costs(self, bank: NDArray) -> NDArray:
+        """(M,) residual sum of squares of each kernel (rows of `bank`, flattened), with the best
+        grey-level gain and offset for each."""
+        uu = np.einsum("mi,mi->m", cv2.gemm(bank, self.G, 1.0, None, 0.0), bank)
+        u1 = cv2.gemm(bank, self.a1[:, None], 1.0, None, 0.0).ravel()
+        ub = cv2.gemm(bank, self.ab[:, None], 1.0, None, 0.0).ravel()
+        det = uu * self.n - u1 * u1
+        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+        s = (ub * self.n - u1 * self.b1) / det
+        c = (uu * self.b1 - u1 * ub) / det
+        return np.maximum(self.bb - s * ub - c * self.b1, 0.0)
+
+
+@lru_cache(maxsize=4096)
+def _bank_kernel(length_q: int, angle_deg: int, radius: int) -> NDArray[np.float64]:
+    """`stroke_kernel` on the search grid (length in quarter pixels, whole degrees), flattened."""
+    k = stroke_kernel(length_q / 4.0, np.radians(angle_deg % 180), radius)
+    return k.ravel().astype(np.float64)
+
+
+def _bank(params: Sequence[tuple[int, int]], radius: int) -> NDArray[np.float64]:
+    return np.stack([_bank_kernel(L, a, radius) for L, a in params])
+
+
+def estimate_motion_blur(
+    gray: NDArray[np.uint8],
+    tags: Sequence[tuple[int, F64]],
+    source: TagSource,
+    max_length_px: float,
+) -> MotionBlur | None:
+    """The straight motion stroke that best turns the sharp appearance of `tags` ((id, (4, 2)
+    image corners in `tag_corners` order)) into `gray`; None when no tag is fully inside the
+    frame with enough pixels. Lengths 1..`max_length_px` (1 = no motion)."""
+    r = int(np.ceil(max_length_px / 2.0)) + 1
+    systems = [_TagSystem(gray, c, tid, source, r) for tid, c in tags]
+    systems = [s for s in systems if s.ok]
+    if not systems:
+        return None
+    # coarse: whole pixels, 10 degrees; fine: quarter pixels, 2 degrees around the best
+    lmax = int(np.floor(max_length_px * 4))
+    coarse = [(4, 0)] + [(L, a) for L in range(8, lmax + 1, 4) for a in range(0, 180, 10)]
+    cost = sum(s.costs(_bank(coarse, r)) for s in systems)
+    L0, a0 = coarse[int(np.argmin(cost))]
+    fine = [
+        (L, a)
+        for L in range(max(L0 - 3, 2), min(L0 + 3, lmax) + 1)
+        for a in (range(a0 - 8, a0 + 9, 2) if L0 > 4 else (0,))
+    ]
+    fcost = sum(s.costs(_bank(fine, r)) for s in systems)
+    i = int(np.argmin(fcost))
+    n = sum(s.n for s in systems)
+    L, a = fine[i]
+    rms = float(np.sqrt(fcost[i] / n))
+    return MotionBlur(L / 4.0, float(np.radians(a % 180)), rms, len(systems))
+
+
+def wiener_deconvolve(
+    gray: NDArray[np.uint8], kernel: NDArray[np.float32], nsr: float
+) -> NDArray[np.uint8]:
+    """`gray` with `kernel` undone by a Wiener filter (noise-to-signal power ratio `nsr`); the
+    region is mirrored at its border first so the FFT's wrap-around does not ring into it."""
+    h, w = gray.shape
+    pad = kernel.shape[0]
+    img = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT).astype(np.float32)
+    H, W = cv2.getOptimalDFTSize(img.shape[0]), cv2.getOptimalDFTSize(img.shape[1])
+    img = cv2.copyMakeBorder(img, 0, H - img.shape[0], 0, W - img.shape[1], cv2.BORDER_REFLECT)
+    n = kernel.shape[0]
+    kp = np.zeros((H, W), np.float32)
+    kp[:n, :n] = kernel
+    kp = np.roll(kp, (-(n // 2), -(n // 2)), (0, 1))
+    Kf = cv2.dft(kp, flags=cv2.DFT_COMPLEX_OUTPUT)
+    If = cv2.dft(img, flags=cv2.DFT_COMPLEX_OUTPUT)
+    k2 = Kf[..., 0] ** 2 + Kf[..., 1] ** 2
+    # I * conj(K) / (|K|^2 + nsr)
+    re = (If[..., 0] * Kf[..., 0] + If[..., 1] * Kf[..., 1]) / (k2 + nsr)
+    im = (If[..., 1] * Kf[..., 0] - If[..., 0] * Kf[..., 1]) / (k2 + nsr)
+    out = cv2.idft(np.dstack([re, im]), flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+    return np.clip(out[pad : pad + h, pad : pad + w] + 0.5, 0, 255).astype(np.uint8)
