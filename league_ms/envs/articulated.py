@@ -29,6 +29,7 @@ from league_ms.envs.base import (
 from league_ms.envs.geometry import (
     body_z_axis,
     from_local,
+    local_x_axis,
     reduce_angle,
     to_local,
     wrap_angle,
@@ -49,6 +50,9 @@ AT_BAR_RADIUS = 0.06
 (`ArticulatedTaskEnv.release_grip`)..."""
 AT_BAR_CLEARANCE = 0.03
 """...within this far (m) past either end of the bar: the fingers' half width and a margin."""
+NUDGE_BAND = 0.01
+"""A drawer this far (m) past `closed_extension`, or Closed, gets a primitive's closing nudge
+(`ArticulatedTaskEnv.closing_nudge`)."""
 
 # --------------------------------------------------------------------------------------------
 # The skill contract shared by the drawer tasks (docs/skill_contract.md)
@@ -460,6 +464,21 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         Open before Pick acted), and fingers still closed on it drag it along as they rise."""
         at_bar, _ = self._at_bar(s)
         return torch.where(at_bar.any(dim=-1), HANDLE_GRIP, 1.0)
+
+    def closing_nudge(self, s: StepState) -> torch.Tensor:
+        """[N, 3] unit direction (base frame) a primitive first pushes along, at bar height,
+        before it rises: into the cabinet, where the TCP is at the bar of a drawer that is
+        Closed or within `NUDGE_BAND` of it; else zero. Why: a Push ends the step Closed first
+        holds, at the threshold, and the arm letting go of the bar moved that drawer 2-3 mm
+        back out, so the next skill started with Closed lost (a side effect it never caused)."""
+        at_bar, handles = self._at_bar(s)
+        near = at_bar & (s.extra["ext"] <= self.config.closed_extension + NUDGE_BAND)
+        rows = torch.arange(handles.shape[0], device=handles.device)
+        k = near.float().argmax(dim=-1)
+        inward = -local_x_axis(handles[rows, k, 3:])
+        inward[:, 2] = 0.0
+        inward = inward / inward.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+        return torch.where(near.any(dim=-1)[:, None], inward, torch.zeros_like(inward))
 
     def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         handle = s.take(s.pose, args[:, :1])[:, 0]

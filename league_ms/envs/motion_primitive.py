@@ -26,12 +26,19 @@ import torch
 from league_ms.constants import APPROACH_HEIGHT
 from league_ms.envs import control
 from league_ms.envs.primitives import (
+    NUDGE_LEAD,
+    NUDGE_STEPS,
     OPEN_STEPS,
+    SETTLE_LAG,
+    SETTLE_STEP,
+    SETTLE_STEPS,
     PrimitiveStats,
     ScriptedPrimitive,
     _args,
+    closing_nudge,
     release_grip,
     run_to_end,
+    target_lag,
 )
 from league_ms.envs.transitions import SAFE_HEIGHT, TransitionGoal
 
@@ -44,13 +51,15 @@ LIFT_STEPS = 12
 
 def _toward_tcp(env: Any) -> torch.Tensor:
     """[N, 3] position actions that move the controller's target onto the measured TCP. Why: a
-    Pull that ended pulling against the drawer leaves the target 1-2 cm out, and holding that
-    target while the gripper opens drags the drawer out (the pod in it moved 1.5 cm)."""
+    Pull or Push that ended pressing against the drawer leaves the target centimetres off the
+    TCP, and holding (or lifting from) that target drags the drawer along."""
     target = env.arm_target()
     tcp = env.step_state().tcp[:, :3]
     if target is None:
         return torch.zeros_like(tcp)
-    return ((tcp - target[0]) / control.POS_SCALE).clamp(-1.0, 1.0)
+    step = (tcp - target[0]) / control.POS_SCALE
+    norm = torch.linalg.norm(step, dim=-1, keepdim=True).clamp(min=1e-9)
+    return step * (SETTLE_STEP / control.POS_SCALE / norm).clamp(max=1.0)
 
 
 def goal_matrices(env: Any, goal: TransitionGoal) -> np.ndarray:
@@ -94,6 +103,11 @@ class _MotionRun:
     `release_grip` at a handle bar)..."""
     goal_grip: np.ndarray
     """...and while it moves: its goal's."""
+    nudge_first: np.ndarray
+    """The approach first pushes a just-closed drawer in (`closing_nudge`)."""
+    settle_first: np.ndarray
+    """The approach first snaps the controller's target onto the TCP (it lags by more than
+    `SETTLE_LAG`)."""
     futures: dict[int, cf.Future]
     samples: dict[int, np.ndarray]
     target: dict[int, np.ndarray]
@@ -145,6 +159,8 @@ class MotionPrimitive:
                 np.zeros(n, dtype=bool),
                 np.zeros(n),
                 np.zeros(n),
+                np.zeros(n, dtype=bool),
+                np.zeros(n, dtype=bool),
                 {},
                 {},
                 {},
@@ -186,12 +202,18 @@ class MotionPrimitive:
         if self._carry(env):
             r.lift[idx] = True
             r.opening[idx] = False
+            r.settle_first[idx] = False
+            r.nudge_first[idx] = False
         else:
             grip = env.transition_goal(self.operator, _args(env, op_ids), self.height).grip
             first = np.minimum(grip, release_grip(env, s).cpu().numpy())
             hold = env.gripper_hold_action().cpu().numpy()
             r.grip[idx] = first[idx]
             r.goal_grip[idx] = grip
+            lag = target_lag(env, s).cpu().numpy()
+            r.settle_first[idx] = lag[idx] > SETTLE_LAG
+            near = (closing_nudge(env, s).norm(dim=-1) > 0).cpu().numpy()
+            r.nudge_first[idx] = near[idx]
             r.opening[idx] = hold[idx] < first[idx] - 0.1
             r.lift[idx] = r.z0[idx] < SAFE_HEIGHT
         self.stats.runs += len(idx)
@@ -207,11 +229,17 @@ class MotionPrimitive:
         action[:, 4] = env.gripper_hold_action()
         prep = r.stage == _PREP
         if prep.any():
+            holding = self._holding(env, r)
             opening = torch.as_tensor(prep & self._still_opening(r), device=dev)
-            lifting = torch.as_tensor(prep & ~self._still_opening(r) & r.lift, device=dev)
+            lifting = torch.as_tensor(prep & ~holding & r.lift, device=dev)
             action[:, 2] = torch.where(lifting, 0.25, 0.0)  # 2.5 cm per step at most
-            if opening.any():  # in place: where the TCP is, not the controller's target
-                action[:, :3] = torch.where(opening[:, None], _toward_tcp(env), action[:, :3])
+            # in place: where the TCP is, not the controller's target (`_toward_tcp`)
+            still = torch.as_tensor(prep & holding, device=dev)
+            if still.any():
+                nudge = torch.as_tensor(r.nudge_first & (r.prep_steps < NUDGE_STEPS), device=dev)
+                push = closing_nudge(env) * (NUDGE_LEAD / control.POS_SCALE) * nudge[:, None]
+                hold = (_toward_tcp(env) + push).clamp(-1.0, 1.0)
+                action[:, :3] = torch.where(still[:, None], hold, action[:, :3])
             if not self._carry(env):
                 grip = torch.as_tensor(r.grip, dtype=torch.float32, device=dev)
                 action[:, 4] = torch.where(opening | lifting, grip, action[:, 4])
@@ -239,7 +267,7 @@ class MotionPrimitive:
         self.stats.steps += int(r.active.sum())
         ended = torch.zeros_like(r.active)
         prep = r.stage == _PREP
-        r.lift_steps[prep & ~self._still_opening(r) & r.lift] += 1
+        r.lift_steps[prep & ~self._holding(env, r) & r.lift] += 1
         r.prep_steps[prep] += 1
         moving = np.flatnonzero(r.stage == _MOVE)
         if len(moving):
@@ -269,7 +297,7 @@ class MotionPrimitive:
         if len(prep):
             z = env.step_state().tcp[:, 2].cpu().numpy()
             lifted = ~r.lift | (z >= r.z0 + LIFT) | (r.lift_steps >= LIFT_STEPS)
-            ready = prep[~self._still_opening(r)[prep] & lifted[prep]]
+            ready = prep[~self._holding(env, r)[prep] & lifted[prep]]
             if len(ready):
                 self._submit(env, ready)
         waiting = np.flatnonzero(r.stage == _WAIT)
@@ -292,6 +320,14 @@ class MotionPrimitive:
     def _still_opening(r: _MotionRun) -> np.ndarray:
         """bool [N]: envs opening the gripper before anything else (first OPEN_STEPS steps)."""
         return r.opening & (r.prep_steps < OPEN_STEPS)
+
+    def _holding(self, env: Any, r: _MotionRun) -> np.ndarray:
+        """bool [N]: envs that hold still at the TCP (opening the gripper, or easing the
+        controller's target onto the TCP: at most SETTLE_STEPS steps) before they lift."""
+        lagging = target_lag(env).cpu().numpy() > SETTLE_LAG
+        settling = r.settle_first & lagging & (r.prep_steps < SETTLE_STEPS)
+        nudging = r.nudge_first & (r.prep_steps < NUDGE_STEPS)
+        return self._still_opening(r) | settling | nudging
 
     def _submit(self, env: Any, rows: np.ndarray) -> None:
         from league_ms.motion.approach import ApproachRequest

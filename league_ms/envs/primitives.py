@@ -96,6 +96,42 @@ OPEN_STEPS = 8
 more closed than its goal's grip (both primitives)."""
 
 
+SETTLE_LAG = 0.005
+"""An approach whose arm controller's target lags the measured TCP by more than this (m) first
+eases the target onto the TCP, holding still (both primitives)..."""
+SETTLE_STEP = 0.1
+"""...by at most this much (m) per control step: the controller's per-step limit. Easing it on
+at 2 cm per step let a drawer that a learned Push had just closed (pressing down on its bar)
+spring 11 mm back out; at once, 1.8 mm..."""
+SETTLE_STEPS = 8
+"""...for at most this many control steps."""
+
+
+def target_lag(env: Any, s: Any = None) -> torch.Tensor:
+    """[N] distance (m) from the arm controller's target to the measured TCP (0 without one)."""
+    s = s if s is not None else env.step_state()
+    target = env.arm_target()
+    if target is None:
+        return torch.zeros_like(s.tcp[:, 0])
+    return torch.linalg.norm(target[0] - s.tcp[:, :3], dim=-1)
+
+
+NUDGE_STEPS = 6
+"""An approach from the bar of a just-closed drawer first pushes it in for this many control
+steps (the task's `closing_nudge`; both primitives)..."""
+NUDGE_LEAD = 0.01
+"""...keeping the controller's target this far (m) ahead of the TCP, into the cabinet."""
+
+
+def closing_nudge(env: Any, s: Any = None) -> torch.Tensor:
+    """[N, 3] direction an approach first pushes along before it rises: the task's
+    `closing_nudge(s)` (into a just-closed drawer, in the drawer tasks), zero where it has none."""
+    s = s if s is not None else env.step_state()
+    if not hasattr(env, "closing_nudge"):
+        return torch.zeros_like(s.tcp[:, :3])
+    return env.closing_nudge(s)
+
+
 def release_grip(env: Any, s: Any = None) -> torch.Tensor:
     """[N] the widest gripper command a primitive opens to before its first rise: the task's
     `release_grip(s)` (half open at a handle bar, in the drawer tasks), fully open (1) else."""
@@ -116,6 +152,8 @@ class _GoalWaypoints(WaypointController):
         self.operator, self.height = operator, height
         n = env.num_envs
         self._opening = torch.zeros(n, dtype=torch.bool, device=env.device)
+        self._settling = torch.zeros(n, dtype=torch.bool, device=env.device)
+        self._nudging = torch.zeros(n, dtype=torch.bool, device=env.device)
         self._opened_steps = torch.zeros(n, dtype=torch.long, device=env.device)
 
     def reset(self, mask: torch.Tensor | None = None) -> None:
@@ -123,15 +161,25 @@ class _GoalWaypoints(WaypointController):
         fresh = torch.ones_like(self._opening) if mask is None else mask
         self._opened_steps[fresh] = -1  # the first phases() call decides whether to open
 
-    def _releasing(self, grip: torch.Tensor) -> torch.Tensor:
-        """[N] bool: envs still opening the gripper before they rise. Why: a gripper closed on a
-        handle bar (a robot's binary gripper after Push, a learned Pull or Push) that opens
-        while it rises drags the bar up and the drawer out (7.7 -> 13 mm, past Closed)."""
+    def _releasing(self, s: Any, grip: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """([N] bool: envs that hold still, at the TCP, before they rise; [N] bool: envs that
+        snap the controller's target onto the TCP this step). Why: a gripper closed on a handle
+        bar that opens while it rises drags the bar up and the drawer out (7.7 -> 13 mm, past
+        Closed), and a learned Push ended with the controller's target 6 cm out and 9 cm under
+        the TCP, hooked on the bar: the first rise pulled that drawer 65 mm open again."""
         fresh = self._opened_steps < 0
         hold = self.env.gripper_hold_action()
         self._opening = torch.where(fresh, hold < grip - 0.1, self._opening)
+        if self.env.transitions[self.operator].held is None:  # approaches only
+            lagging = target_lag(self.env, s) > SETTLE_LAG
+            self._settling = torch.where(fresh, lagging, self._settling)
+            nudge = closing_nudge(self.env, s).norm(dim=-1) > 0
+            self._nudging = torch.where(fresh, nudge, self._nudging)
         self._opened_steps = torch.where(fresh, 0, self._opened_steps + 1)
-        return self._opening & (self._opened_steps < OPEN_STEPS)
+        k = self._opened_steps
+        snap = self._settling & (k < 1)
+        held = (self._opening & (k < OPEN_STEPS)) | (self._nudging & (k < NUDGE_STEPS))
+        return snap | held, snap
 
     def phases(self, s: Any, args: torch.Tensor) -> list[Phase]:
         c = self.cfg
@@ -141,17 +189,26 @@ class _GoalWaypoints(WaypointController):
             transit = torch.full_like(g.tcp_yaw, c.safe_height)
         hold = self._hold(s)
         first_grip = torch.minimum(torch.full_like(g.tcp_yaw, g.grip), release_grip(self.env, s))
-        releasing = self._releasing(first_grip)
+        releasing, snap = self._releasing(s, first_grip)
         rise = hold.clone()
         rise[:, 2] = torch.maximum(rise[:, 2], transit)
         # in place = where the TCP is, not the controller's target: a Pull that ended pulling
         # against the drawer left its target 1-2 cm out, and holding that dragged the drawer out
-        rise = torch.where(releasing[:, None], s.tcp[:, :3], rise)
+        still = s.tcp[:, :3] + NUDGE_LEAD * closing_nudge(self.env, s)
+        rise = torch.where(releasing[:, None], still, rise)
         high = g.tcp_pos.clone()
         high[:, 2] = torch.maximum(high[:, 2], transit)
         _, ctrl_yaw = self.controller_target()
         return [
-            Phase(rise, ctrl_yaw, first_grip, 0.02, yaw_tol=_ANY_YAW, wait=releasing),
+            Phase(
+                rise,
+                ctrl_yaw,
+                first_grip,
+                0.02,
+                max_step=torch.where(snap, control.POS_SCALE, c.max_step),
+                yaw_tol=_ANY_YAW,
+                wait=releasing,
+            ),
             Phase(high, g.tcp_yaw, g.grip, 0.01),
             Phase(g.tcp_pos, g.tcp_yaw, g.grip, 0.004, dwell=3, max_step=c.max_step / 2),
             Phase(self._hold(s), g.tcp_yaw, g.grip, 1.0),

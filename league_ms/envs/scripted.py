@@ -80,8 +80,8 @@ class Phase:
     """Position tolerance (m)."""
     dwell: int = 1
     """Consecutive steps within tolerance before the next phase starts."""
-    max_step: float | None = None
-    """Per-step displacement limit; None = the config's max_step."""
+    max_step: float | torch.Tensor | None = None
+    """Per-step displacement limit (a float or [N] per env); None = the config's max_step."""
     yaw_tol: float | None = None
     """Yaw tolerance (rad); None = the config's yaw_tol."""
     wait: torch.Tensor | None = None
@@ -134,7 +134,14 @@ class WaypointController:
         grip = torch.stack([torch.as_tensor(p.grip, device=dev).expand(n) for p in phases])[ph, ar]
         tol = torch.tensor([p.tol for p in phases], device=dev)[ph]
         dwell = torch.tensor([p.dwell for p in phases], device=dev)[ph]
-        step = torch.tensor([p.max_step or self.cfg.max_step for p in phases], device=dev)[ph]
+        step = torch.stack(
+            [
+                torch.as_tensor(
+                    self.cfg.max_step if p.max_step is None else p.max_step, device=dev
+                ).expand(n)
+                for p in phases
+            ]
+        )[ph, ar]
         yaw_tol = torch.tensor([p.yaw_tol or self.cfg.yaw_tol for p in phases], device=dev)[ph]
         tcp_p, tcp_yaw = s.tcp[:, :3], yaw_of(s.tcp[:, 3:])
         reached = (torch.linalg.norm(pos - tcp_p, dim=-1) < tol) & (

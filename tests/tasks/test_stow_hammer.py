@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ import torch
 
 import tasks  # noqa: F401  (registers the envs)
 from league_ms.envs.articulated import HANDLE_GRIP
+from league_ms.envs.geometry import quat_apply
 from league_ms.envs.primitives import make_primitive
 from league_ms.envs.scripted import execute_plan
 from league_ms.symbolic.structs import GroundOperator
@@ -376,3 +378,41 @@ def test_pick_primitive_after_a_learned_pull_keeps_the_drawer_open(env, mode, ro
     assert bool(reached.all())
     atoms = {str(a) for a in u.symbolic_state(0)}
     assert "Open(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
+
+
+AFTER_LEARNED_PUSH = Path(__file__).parent / "data" / "stow_hammer_after_learned_push.pt"
+"""Two simulator states at the start of Pull(cabinet1), right after a learned Push(cabinet0)
+of a training run: the drawer at Closed's threshold (9.6-10 mm), the controller's target 6 cm
+out from and 9 cm under the TCP, the fingers hooked on the bar."""
+
+
+@pytest.mark.parametrize("mode", ["scripted", "motion"])
+@pytest.mark.parametrize("row", [0, 1])
+def test_pull_primitive_after_a_learned_push_keeps_the_drawer_closed(env, mode, row) -> None:
+    """Lifting from the lagging target dragged cabinet0 65-120 mm open again; with the target
+    snapped onto the TCP, 2-3 mm (still past Closed); the closing nudge pushes it in first."""
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.set_state_dict(torch.load(AFTER_LEARNED_PUSH, weights_only=False)[row])
+    assert "Closed(cabinet0)" in {str(a) for a in u.symbolic_state(0)}
+    pull = u.ground_operator_ids(ground(u, "Pull(cabinet1)"))
+    reached = make_primitive(u, "Pull", mode)(u, pull, torch.ones(1, dtype=torch.bool))
+    assert bool(reached.all())
+    atoms = {str(a) for a in u.symbolic_state(0)}
+    assert "Closed(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
+
+
+def test_closing_nudge_points_into_a_just_closed_drawer_only(env) -> None:
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.set_state_dict(torch.load(AFTER_LEARNED_PUSH, weights_only=False)[0])
+    s = u.step_state()
+    pull_axis = quat_apply(s.pose[:, u.object_index["cabinet0"], 3:], torch.tensor([[1.0, 0, 0]]))
+    inward = -pull_axis[:, :2] / pull_axis[:, :2].norm()
+    assert torch.allclose(u.closing_nudge(s)[:, :2], inward, atol=1e-5)
+    opened = s.extra["ext"].clone()
+    opened[:, 0] = 0.05  # the same pose at a drawer 5 cm open: left alone
+    at_open = dataclasses.replace(s, extra={**s.extra, "ext": opened})
+    assert torch.equal(u.closing_nudge(at_open), torch.zeros(1, 3))
+    env.reset(seed=3)  # the TCP far from both handles
+    assert torch.equal(u.closing_nudge(u.step_state()), torch.zeros(1, 3))
