@@ -56,7 +56,7 @@ detector:
   # decoded tags, Wiener-deconvolve around them and detect again where an object is missing.
   # Off: on the hard bench it finds 71 -> 83 % of the 5 px blurred object-frames with no pose
   # beyond the bound, but costs 16.8 ms CPU per blurred 1280x720 frame (> the 15 ms target).
-  deblur: false
+  deblur: true
   deblur_max_px: 7.0          # 11x11 kernels: 20 px tags still have enough pixels to fit one
   deblur_ref_min_side_px: 16.0  # the ~20 px tags of far views measure the stroke to ~5 deg
   deblur_roi_sides: 2.0       # around each decoded tag: its cube and the one stacked on it

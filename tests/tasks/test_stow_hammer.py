@@ -366,40 +366,38 @@ AFTER_LEARNED_PULL = Path(__file__).parent / "data" / "stow_hammer_after_learned
 of a training run (its fingers 2 cm under the bar, the drawer just past open_extension)."""
 
 
-@pytest.mark.parametrize("mode", ["scripted", "motion"])
-@pytest.mark.parametrize("row", [0, 1])
-def test_pick_primitive_after_a_learned_pull_keeps_the_drawer_open(env, mode, row) -> None:
-    u = env.unwrapped
-    env.reset(seed=0)
-    u.set_state_dict(torch.load(AFTER_LEARNED_PULL, weights_only=False)[row])
-    assert "Open(cabinet0)" in {str(a) for a in u.symbolic_state(0)}
-    pick = u.ground_operator_ids(ground(u, "Pick(hammer0)"))
-    reached = make_primitive(u, "Pick", mode)(u, pick, torch.ones(1, dtype=torch.bool))
-    assert bool(reached.all())
-    atoms = {str(a) for a in u.symbolic_state(0)}
-    assert "Open(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
-
-
 AFTER_LEARNED_PUSH = Path(__file__).parent / "data" / "stow_hammer_after_learned_push.pt"
 """Two simulator states at the start of Pull(cabinet1), right after a learned Push(cabinet0)
 of a training run: the drawer at Closed's threshold (9.6-10 mm), the controller's target 6 cm
 out from and 9 cm under the TCP, the fingers hooked on the bar."""
 
 
+SAVED_STARTS = {
+    # saved states, the primitive's operator, the atom the previous skill made, the regression
+    "after a learned Pull": (AFTER_LEARNED_PULL, "Pick(hammer0)", "Open(cabinet0)"),
+    "after a learned Push": (AFTER_LEARNED_PUSH, "Pull(cabinet1)", "Closed(cabinet0)"),
+}
+"""Rising straight up from under the bar (the learned Pull's end) dragged the drawer 1-2 cm
+closed; lifting from the learned Push's lagging controller target dragged cabinet0 65-120 mm
+open again, and with the target snapped onto the TCP still 2-3 mm (past Closed). The primitive
+now releases in place, snaps the target onto the TCP, and nudges a just-closed drawer in."""
+
+
 @pytest.mark.parametrize("mode", ["scripted", "motion"])
 @pytest.mark.parametrize("row", [0, 1])
-def test_pull_primitive_after_a_learned_push_keeps_the_drawer_closed(env, mode, row) -> None:
-    """Lifting from the lagging target dragged cabinet0 65-120 mm open again; with the target
-    snapped onto the TCP, 2-3 mm (still past Closed); the closing nudge pushes it in first."""
+@pytest.mark.parametrize("case", sorted(SAVED_STARTS))
+def test_next_primitive_keeps_what_the_learned_skill_made(env, case, mode, row) -> None:
+    path, text, made = SAVED_STARTS[case]
     u = env.unwrapped
     env.reset(seed=0)
-    u.set_state_dict(torch.load(AFTER_LEARNED_PUSH, weights_only=False)[row])
-    assert "Closed(cabinet0)" in {str(a) for a in u.symbolic_state(0)}
-    pull = u.ground_operator_ids(ground(u, "Pull(cabinet1)"))
-    reached = make_primitive(u, "Pull", mode)(u, pull, torch.ones(1, dtype=torch.bool))
+    u.set_state_dict(torch.load(path, weights_only=False)[row])
+    assert made in {str(a) for a in u.symbolic_state(0)}
+    op = ground(u, text)
+    ids = u.ground_operator_ids(op)
+    reached = make_primitive(u, op.name, mode)(u, ids, torch.ones(1, dtype=torch.bool))
     assert bool(reached.all())
     atoms = {str(a) for a in u.symbolic_state(0)}
-    assert "Closed(cabinet0)" in atoms, (float(u.extensions()[0, 0]), sorted(atoms))
+    assert made in atoms, (u.extensions()[0].tolist(), sorted(atoms))
 
 
 def test_closing_nudge_points_into_a_just_closed_drawer_only(env) -> None:
