@@ -54,12 +54,15 @@ detector:
   corner_offset_px: -0.5
   # Motion-blur retry (league_ms.perception.deblur): measure the frame's blur stroke on its
   # decoded tags, Wiener-deconvolve around them and detect again where an object is missing.
-  # Off: on the hard bench it finds 71 -> 83 % of the 5 px blurred object-frames with no pose
-  # beyond the bound, but costs 16.8 ms CPU per blurred 1280x720 frame (> the 15 ms target).
-  deblur: true
+  # Off: on the hard bench it finds 71 -> 84 % of the 5 px blurred object-frames with no pose
+  # beyond the bound and now adds ~0.1 ms to sharp and ~2.5 ms to blurred 1280x720 frames, but
+  # noise 9 frames measured 15.2-15.7 ms CPU with or without it on the shared cores of the
+  # last run (> the 15 ms target; 13.2 ms before), so it is not switched on (docs/benchmarks.md).
+  deblur: false
   deblur_max_px: 7.0          # 11x11 kernels: 20 px tags still have enough pixels to fit one
   deblur_ref_min_side_px: 16.0  # the ~20 px tags of far views measure the stroke to ~5 deg
   deblur_roi_sides: 2.0       # around each decoded tag: its cube and the one stacked on it
+  deblur_min_edge_blur_px: 1.0  # no fit when every reference tag's edges look sharp
 
 # 4 cm cubes: a 3 cm tag on the top and a 2.4 cm one on each side face (whichever faces the
 # camera after a random yaw). The side tags sit 4 mm below the face centre: in a stack, the cube

@@ -69,9 +69,18 @@ class MotionBlur:
 
 class _TagSystem:
     """Normal equations of one tag: pixels of its rendered sharp appearance around each pixel
-    (im2col over the kernel footprint) against the observed grey levels."""
+    (im2col over the kernel support `cols`) against the observed grey levels."""
 
-    def __init__(self, gray: NDArray[np.uint8], corners: F64, tag_id: int, source: TagSource, r):
+    def __init__(
+        self,
+        gray: NDArray[np.uint8],
+        corners: F64,
+        tag_id: int,
+        source: TagSource,
+        r: int,
+        cols: NDArray[np.intp],
+        max_pixels: int,
+    ):
         self.ok = False
         cp = _BITMAP_CELL_PX
         lo, hi = cp - 0.5, (BLACK_CELLS + 1) * cp - 0.5
@@ -89,21 +98,27 @@ class _TagSystem:
         ref = cv2.warpPerspective(
             _bitmap(tag_id, source), T, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderValue=-1
         )
-        # only pixels whose whole kernel footprint lies on the tag and its white ring: what
-        # lies beyond the ring (the object's face) is unknown
-        foot = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
-        valid = cv2.erode((ref >= 0).astype(np.uint8), foot) > 0
+        # only pixels whose whole (square) kernel footprint lies on the tag and its white ring:
+        # what lies beyond the ring (the object's face) is unknown; and at least as many as the
+        # square has (fewer, on 16-17 px tags, fitted the direction 10 deg off)
+        n = 2 * r + 1
+        valid = cv2.erode((ref >= 0).astype(np.uint8), np.ones((n, n), np.uint8)) > 0
         ys, xs = np.nonzero(valid)
-        if len(ys) < foot.size:
+        if len(ys) < n * n:
             return
+        if len(ys) > max_pixels:
+            # an even subset: a large tag has far more pixels than 10^2 unknowns need, and the
+            # products below cost pixels x unknowns^2
+            keep = np.linspace(0, len(ys) - 1, max_pixels).astype(np.intp)
+            ys, xs = ys[keep], xs[keep]
         ref = np.where(ref < 0, 0.5, ref).astype(np.float32)
-        offs = np.arange(-r, r + 1)
-        A = ref[ys[:, None, None] - offs[:, None], xs[:, None, None] - offs[None, :]]
-        A = A.reshape(len(ys), -1).astype(np.float64)
+        dy, dx = np.divmod(cols, n)
+        A = ref[ys[:, None] - (dy - r)[None, :], xs[:, None] - (dx - r)[None, :]]
+        A = A.astype(np.float64)
         b = gray[y0:y1, x0:x1][ys, xs].astype(np.float64)
         # OpenCV's products, not numpy's: they keep to cv2.setNumThreads (OpenBLAS spins up its
         # own threads, which cost 5-10x the CPU time on a shared core)
-        self.G = cv2.mulTransposed(A, True)
+        self.G = cv2.gemm(A, A, 1.0, None, 0.0, flags=cv2.GEMM_1_T)
         self.a1 = A.sum(0)
         self.ab = cv2.gemm(A, b[:, None], 1.0, None, 0.0, flags=cv2.GEMM_1_T).ravel()
         self.n, self.b1, self.bb = float(len(b)), float(b.sum()), float(b @ b)
@@ -122,15 +137,71 @@ class _TagSystem:
         return np.maximum(self.bb - s * ub - c * self.b1, 0.0)
 
 
-@lru_cache(maxsize=4096)
-def _bank_kernel(length_q: int, angle_deg: int, radius: int) -> NDArray[np.float64]:
-    """`stroke_kernel` on the search grid (length in quarter pixels, whole degrees), flattened."""
-    k = stroke_kernel(length_q / 4.0, np.radians(angle_deg % 180), radius)
-    return k.ravel().astype(np.float64)
+_ANGLE_STEP_DEG = 2
+"""Angular step of the kernel grid (the coarse search's 10 deg and the fine 2 deg lie on it)."""
 
 
-def _bank(params: Sequence[tuple[int, int]], radius: int) -> NDArray[np.float64]:
-    return np.stack([_bank_kernel(L, a, radius) for L, a in params])
+@lru_cache(maxsize=8)
+def _kernel_grid(radius: int, lmax_q: int) -> NDArray[np.float64]:
+    """(lmax_q + 1, 180 / 2, (2r+1)^2) flattened `stroke_kernel`s of every length 0..`lmax_q`
+    quarter pixels (row 0 unused) and every even angle in degrees, built at once (bilinear
+    splats summed by one `np.bincount` per length) instead of one kernel at a time in the
+    search: ~1 ms per (radius, lmax) for the process, not ~0.5 ms per new kernel."""
+    n = 2 * radius + 1
+    angles = np.radians(np.arange(0, 180, _ANGLE_STEP_DEG))
+    grid = np.zeros((lmax_q + 1, len(angles), n * n))
+    rows = np.arange(len(angles))[:, None] * (n * n)
+    for q in range(1, lmax_q + 1):
+        length = q / 4.0
+        m = max(int(np.ceil(length * 8)), 1)
+        t = ((np.arange(m) + 0.5) / m - 0.5) * length
+        x = radius + t[None, :] * np.cos(angles)[:, None]
+        y = radius + t[None, :] * np.sin(angles)[:, None]
+        x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+        fx, fy = x - x0, y - y0
+        acc = np.zeros(len(angles) * n * n)
+        for dx, dy, w in (
+            (0, 0, (1 - fx) * (1 - fy)),
+            (1, 0, fx * (1 - fy)),
+            (0, 1, (1 - fx) * fy),
+            (1, 1, fx * fy),
+        ):
+            idx = rows + np.clip(y0 + dy, 0, n - 1) * n + np.clip(x0 + dx, 0, n - 1)
+            acc += np.bincount(idx.ravel(), w.ravel(), minlength=acc.size)
+        k = acc.reshape(len(angles), n * n)
+        grid[q] = k / k.sum(1, keepdims=True)
+    grid.flags.writeable = False
+    return grid
+
+
+@lru_cache(maxsize=8)
+def _support(radius: int, lmax_q: int) -> NDArray[np.intp]:
+    """Flat footprint indices some kernel of the grid weights: a disc, ~2/3 of the square (the
+    normal equations cost the square of their number)."""
+    out = np.flatnonzero((_kernel_grid(radius, lmax_q)[1:] > 0).any(axis=(0, 1)))
+    out.flags.writeable = False
+    return out
+
+
+def _bank(params: Sequence[tuple[int, int]], radius: int, lmax_q: int) -> NDArray[np.float64]:
+    """Rows of `_kernel_grid` for (length in quarter px, whole even degrees) pairs, on the
+    columns of `_support`."""
+    grid = _kernel_grid(radius, lmax_q)
+    q = np.array([p[0] for p in params])
+    a = np.array([p[1] % 180 for p in params]) // _ANGLE_STEP_DEG
+    return np.ascontiguousarray(grid[q, a][:, _support(radius, lmax_q)])
+
+
+def _coarse(lmax_q: int) -> list[tuple[int, int]]:
+    """The coarse search grid: no motion, then whole pixels x 10 degrees."""
+    return [(4, 0)] + [(L, a) for L in range(8, lmax_q + 1, 4) for a in range(0, 180, 10)]
+
+
+@lru_cache(maxsize=8)
+def _coarse_bank(radius: int, lmax_q: int) -> NDArray[np.float64]:
+    out = _bank(_coarse(lmax_q), radius, lmax_q)
+    out.flags.writeable = False
+    return out
 
 
 def estimate_motion_blur(
@@ -138,26 +209,30 @@ def estimate_motion_blur(
     tags: Sequence[tuple[int, F64]],
     source: TagSource,
     max_length_px: float,
+    max_pixels: int = 600,
 ) -> MotionBlur | None:
     """The straight motion stroke that best turns the sharp appearance of `tags` ((id, (4, 2)
     image corners in `tag_corners` order)) into `gray`; None when no tag is fully inside the
-    frame with enough pixels. Lengths 1..`max_length_px` (1 = no motion)."""
+    frame with enough pixels. Lengths 1..`max_length_px` (1 = no motion); each tag's fit uses
+    at most `max_pixels` of its pixels (an even subset)."""
     r = int(np.ceil(max_length_px / 2.0)) + 1
-    systems = [_TagSystem(gray, c, tid, source, r) for tid, c in tags]
+    lmax = int(np.floor(max_length_px * 4))
+    cols = _support(r, lmax)
+    systems = [_TagSystem(gray, c, tid, source, r, cols, max_pixels) for tid, c in tags]
     systems = [s for s in systems if s.ok]
     if not systems:
         return None
     # coarse: whole pixels, 10 degrees; fine: quarter pixels, 2 degrees around the best
-    lmax = int(np.floor(max_length_px * 4))
-    coarse = [(4, 0)] + [(L, a) for L in range(8, lmax + 1, 4) for a in range(0, 180, 10)]
-    cost = sum(s.costs(_bank(coarse, r)) for s in systems)
+    coarse = _coarse(lmax)
+    bank = _coarse_bank(r, lmax)
+    cost = sum(s.costs(bank) for s in systems)
     L0, a0 = coarse[int(np.argmin(cost))]
     fine = [
         (L, a)
         for L in range(max(L0 - 3, 2), min(L0 + 3, lmax) + 1)
         for a in (range(a0 - 8, a0 + 9, 2) if L0 > 4 else (0,))
     ]
-    fcost = sum(s.costs(_bank(fine, r)) for s in systems)
+    fcost = sum(s.costs(_bank(fine, r, lmax)) for s in systems)
     i = int(np.argmin(fcost))
     n = sum(s.n for s in systems)
     L, a = fine[i]
@@ -165,25 +240,38 @@ def estimate_motion_blur(
     return MotionBlur(L / 4.0, float(np.radians(a % 180)), rms, len(systems))
 
 
+@lru_cache(maxsize=64)
+def _real_slots(height: int, width: int) -> NDArray[np.float32]:
+    """(H, W) 1 where OpenCV's packed (CCS) spectrum of an H x W real image holds a real part,
+    0 where it holds an imaginary part: the CCS spectrum of a unit impulse (all ones)."""
+    impulse = np.zeros((height, width), np.float32)
+    impulse[0, 0] = 1.0
+    out = cv2.dft(impulse)
+    out.flags.writeable = False
+    return out
+
+
 def wiener_deconvolve(
     gray: NDArray[np.uint8], kernel: NDArray[np.float32], nsr: float
 ) -> NDArray[np.uint8]:
     """`gray` with `kernel` undone by a Wiener filter (noise-to-signal power ratio `nsr`); the
-    region is mirrored at its border first so the FFT's wrap-around does not ring into it."""
+    region is mirrored at its border first so the FFT's wrap-around does not ring into it.
+
+    The spectra stay in OpenCV's packed real format (CCS; half the work of complex ones):
+    I conj(K) / (|K|^2 + nsr) is two `cv2.mulSpectrums` with conj(K), and with the real-valued
+    spectrum 1 / (|K|^2 + nsr), whose imaginary slots `_real_slots` zeroes."""
     h, w = gray.shape
     pad = kernel.shape[0]
-    img = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT).astype(np.float32)
+    img = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT)
     H, W = cv2.getOptimalDFTSize(img.shape[0]), cv2.getOptimalDFTSize(img.shape[1])
     img = cv2.copyMakeBorder(img, 0, H - img.shape[0], 0, W - img.shape[1], cv2.BORDER_REFLECT)
     n = kernel.shape[0]
     kp = np.zeros((H, W), np.float32)
     kp[:n, :n] = kernel
     kp = np.roll(kp, (-(n // 2), -(n // 2)), (0, 1))
-    Kf = cv2.dft(kp, flags=cv2.DFT_COMPLEX_OUTPUT)
-    If = cv2.dft(img, flags=cv2.DFT_COMPLEX_OUTPUT)
-    k2 = Kf[..., 0] ** 2 + Kf[..., 1] ** 2
-    # I * conj(K) / (|K|^2 + nsr)
-    re = (If[..., 0] * Kf[..., 0] + If[..., 1] * Kf[..., 1]) / (k2 + nsr)
-    im = (If[..., 1] * Kf[..., 0] - If[..., 0] * Kf[..., 1]) / (k2 + nsr)
-    out = cv2.idft(np.dstack([re, im]), flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+    K = cv2.dft(kp)
+    image = cv2.dft(img.astype(np.float32))
+    inv = _real_slots(H, W) / (cv2.mulSpectrums(K, K, 0, conjB=True) + nsr)
+    spectrum = cv2.mulSpectrums(cv2.mulSpectrums(image, K, 0, conjB=True), inv, 0)
+    out = cv2.idft(spectrum, flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
     return np.clip(out[pad : pad + h, pad : pad + w] + 0.5, 0, 255).astype(np.uint8)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import enum
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -132,6 +132,13 @@ class DetectorConfig:
     deblur_roi_sides: float = 3.0
     """Region deconvolved around each decoded tag, in its sizes either side: reaches the other
     faces of its cube and the cube stacked on or under it (a 4 cm cube is 1.7 side tags)."""
+    deblur_min_edge_blur_px: float = 1.0
+    """Fit the stroke only when some reference tag's edges are blurred at least this much
+    beyond a sharp edge (`TagDetection.blur_px`, measured anyway by the corner refinement):
+    a stroke of L px blurs one pair of a square's edges by >= 0.7 L, so frames below this
+    would measure < `deblur_min_px` and the fit (~1-2 ms) is skipped. On the hard bench's
+    1280x720 frames with a missing object, 3/4 of the sharp ones (clean, noise) stay below 1.0
+    and every frame the retry gained an object measured >= 1.36. 0 fits on every frame."""
 
     def __post_init__(self) -> None:
         if self.family != FAMILY:
@@ -166,6 +173,11 @@ class DetectorConfig:
             raise ValueError(
                 "DetectorConfig.max_reprojection_error_px must be positive, got "
                 f"{self.max_reprojection_error_px}"
+            )
+        if self.deblur_min_edge_blur_px < 0:
+            raise ValueError(
+                "DetectorConfig.deblur_min_edge_blur_px must be >= 0, got "
+                f"{self.deblur_min_edge_blur_px}"
             )
         for name in ("deblur_nsr", "deblur_roi_sides", "deblur_ref_min_side_px"):
             if not getattr(self, name) > 0:
@@ -373,28 +385,36 @@ class TagDetector:
             tuple(np.asarray(r.corners, dtype=np.float64) for r in raw),
         )
 
-    def detect_deblurred(self, first: FrameDetections) -> FrameDetections | None:
+    def detect_deblurred(
+        self, first: FrameDetections, tag_ids: Collection[int] | None = None
+    ) -> FrameDetections | None:
         """A second pass over `first`'s image with its motion blur undone around the decoded
-        tags; None when `deblur` is off, no tag can measure the blur, or the blur is below
-        `deblur_min_px`. Tags accepted in the deconvolved regions replace their first-pass
-        detections; the others are kept."""
+        tags; None when `deblur` is off, no tag can measure the blur, the reference tags' edges
+        look sharp (`deblur_min_edge_blur_px`) or the blur is below `deblur_min_px`. Tags of
+        `tag_ids` (default: all; `Perceiver.observe` passes those of the missing objects)
+        accepted in the deconvolved regions replace their first-pass detections; the others
+        are kept as the first pass saw them, without the corner refinement and pose again."""
         c = self.config
         gray = first.gray
         if not c.deblur or gray is None or not first.decoded:
             return None
         refs = [
-            (d.tag_id, d.image_corners)
+            d
             for d in first.detections
             if d.image_corners is not None and d.side_px >= c.deblur_ref_min_side_px
         ]
-        blur = estimate_motion_blur(gray, refs, c.tag_source, c.deblur_max_px) if refs else None
+        if not refs or max(d.blur_px for d in refs) < c.deblur_min_edge_blur_px:
+            return None
+        blur = estimate_motion_blur(
+            gray, [(d.tag_id, d.image_corners) for d in refs], c.tag_source, c.deblur_max_px
+        )
         if blur is None or blur.length_px < c.deblur_min_px:
             return None
+        wanted = None if tag_ids is None else frozenset(tag_ids)
         radius = int(np.ceil(c.deblur_max_px / 2.0)) + 1
         kernel = blur.kernel(radius)
         sharp = gray.copy()
         found: dict[int, TagDetection] = {}
-        seen: dict[int, RejectedTag] = {}
         for x0, y0, x1, y1 in _regions(first.decoded, c.deblur_roi_sides, gray.shape):
             roi = wiener_deconvolve(gray[y0:y1, x0:x1], kernel, c.deblur_nsr)
             sharp[y0:y1, x0:x1] = roi
@@ -408,12 +428,12 @@ class TagDetector:
             counts = Counter(int(r.tag_id) for r in raw)
             for r in raw:
                 tid = int(r.tag_id)
+                if wanted is not None and tid not in wanted:
+                    continue
                 r.corners = np.asarray(r.corners, dtype=np.float64) + np.array([x0, y0])
                 outcome = self._process(r, tid, counts[tid], sharp)
                 if isinstance(outcome, TagDetection):
                     found[tid] = replace(outcome, deblurred=True)
-                else:
-                    seen.setdefault(tid, outcome)
         if not found:
             return replace(first, motion_blur=blur)
         accepted = {d.tag_id: d for d in first.detections} | found

@@ -36,7 +36,11 @@ class Perceiver:
         detections = self.detect(image)
         estimate = estimate_frame(detections, c.objects, c.drawers, c.fusion, c.support)
         if c.detector.deblur and estimate.missing:
-            again = self.detector.detect_deblurred(detections)
+            # only the missing objects' tags are refined and posed again in the deconvolved
+            # regions: the found objects keep their first-pass tags
+            wanted = {t for o in c.objects if o.name in estimate.missing for t in o.tag_ids}
+            wanted |= {d.tag.tag_id for d in c.drawers if d.name in estimate.missing}
+            again = self.detector.detect_deblurred(detections, wanted)
             if again is not None and again.detections != detections.detections:
                 estimate = estimate_frame(again, c.objects, c.drawers, c.fusion, c.support)
         return estimate

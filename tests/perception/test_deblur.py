@@ -83,9 +83,105 @@ def test_wiener_deconvolution_brings_back_the_sharp_image() -> None:
         {"deblur_min_px": 1.0},
         {"deblur_nsr": 0.0},
         {"deblur_roi_sides": -1.0},
+        {"deblur_min_edge_blur_px": -0.5},
         {"deblur": True, "refine_corners": False},
     ],
 )
 def test_deblur_settings_are_validated(kwargs: dict) -> None:
     with pytest.raises(ValueError, match="deblur"):
         DetectorConfig(**kwargs)
+
+
+def test_kernel_grid_holds_the_stroke_kernels_of_the_search() -> None:
+    from league_ms.perception.deblur import _bank, _kernel_grid, _support
+
+    grid = _kernel_grid(5, 28)
+    for q, a in [(4, 0), (9, 38), (20, 90), (28, 178)]:
+        np.testing.assert_allclose(
+            grid[q, a // 2], stroke_kernel(q / 4, np.radians(a), 5).ravel(), atol=1e-6
+        )
+    # the fit uses only the footprint some kernel weights; no kernel loses weight to it
+    cols = _support(5, 28)
+    assert len(cols) < 11 * 11
+    np.testing.assert_allclose(grid[1:, :, cols].sum(-1), 1.0, atol=1e-6)
+    bank = _bank([(20, -10), (20, 170)], 5, 28)
+    np.testing.assert_array_equal(bank[0], bank[1])  # angles wrap at 180
+
+
+def test_wiener_deconvolution_is_the_textbook_filter() -> None:
+    """The packed real spectra give I conj(K) / (|K|^2 + nsr), as complex numpy FFTs do."""
+    rng = np.random.default_rng(1)
+    gray = cv2.GaussianBlur(rng.integers(0, 256, (57, 83)).astype(np.uint8), (5, 5), 1.5)
+    k = stroke_kernel(4.5, np.radians(70.0), 4)
+    pad = k.shape[0]
+    img = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT)
+    H, W = cv2.getOptimalDFTSize(img.shape[0]), cv2.getOptimalDFTSize(img.shape[1])
+    img = cv2.copyMakeBorder(img, 0, H - img.shape[0], 0, W - img.shape[1], cv2.BORDER_REFLECT)
+    kp = np.zeros((H, W))
+    kp[: k.shape[0], : k.shape[1]] = k
+    K = np.fft.fft2(np.roll(kp, (-(k.shape[0] // 2), -(k.shape[1] // 2)), (0, 1)))
+    ref = np.fft.ifft2(np.fft.fft2(img) * np.conj(K) / (np.abs(K) ** 2 + 0.01)).real
+    ref = np.clip(ref[pad : pad + 57, pad : pad + 83] + 0.5, 0, 255).astype(np.uint8)
+    out = wiener_deconvolve(gray, k, 0.01)
+    assert np.abs(out.astype(int) - ref).max() <= 1
+
+
+def _two_tags(blur_px: float):
+    from league_ms.perception import CameraModel
+    from league_ms.perception.geometry import make_transform, rot_x, rot_z
+    from tests.perception.synth import warp_tags
+
+    camera = CameraModel.from_fov(640, 480, 50.0)
+    T1 = make_transform(rot_x(np.pi + 0.2) @ rot_z(0.3), [-0.03, 0.0, 0.5])
+    T2 = make_transform(rot_x(np.pi + 0.2) @ rot_z(-0.4), [0.035, 0.01, 0.5])
+    img = warp_tags(camera, [(1, 0.03, T1), (2, 0.03, T2)])
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+    if blur_px:
+        k = stroke_kernel(blur_px, np.radians(30.0), 4)
+        gray = cv2.filter2D(gray.astype(np.float32), -1, k, borderType=cv2.BORDER_REPLICATE)
+    noisy = gray + np.random.default_rng(0).normal(0.0, 2.0, gray.shape)
+    return camera, np.clip(noisy + 0.5, 0, 255).astype(np.uint8)
+
+
+def _detector(camera, **kwargs):
+    from league_ms.perception import TagDetector
+
+    cfg = DetectorConfig(deblur=True, deblur_max_px=7.0, deblur_ref_min_side_px=16.0, **kwargs)
+    return TagDetector(camera, {1: 0.03, 2: 0.03}, cfg)
+
+
+def test_retry_refines_again_only_the_tags_asked_for() -> None:
+    camera, image = _two_tags(5.0)
+    det = _detector(camera)
+    first = det.detect(image)
+    assert [d.tag_id for d in first.detections] == [1, 2]
+    assert min(d.blur_px for d in first.detections) > 2.0
+    again = det.detect_deblurred(first, {2})
+    assert again is not None and again.motion_blur is not None
+    assert again.motion_blur.length_px == pytest.approx(5.0, abs=0.5)
+    one, two = again.detections
+    assert one is first.by_id[1] and not one.deblurred  # kept as the first pass saw it
+    assert two.deblurred and two.blur_px < first.by_id[2].blur_px - 1.0
+    everything = det.detect_deblurred(first)
+    assert everything is not None and all(d.deblurred for d in everything.detections)
+
+
+def test_sharp_frames_skip_the_stroke_fit(monkeypatch) -> None:
+    import league_ms.perception.detector as detector_module
+
+    calls = []
+    fit = detector_module.estimate_motion_blur
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return fit(*args, **kwargs)
+
+    monkeypatch.setattr(detector_module, "estimate_motion_blur", counted)
+    camera, image = _two_tags(0.0)
+    det = _detector(camera)
+    first = det.detect(image)
+    assert max(d.blur_px for d in first.detections) < 1.0
+    assert det.detect_deblurred(first) is None and calls == []
+    # with the pre-check off the fit runs, and measures no motion worth undoing either
+    det = _detector(camera, deblur_min_edge_blur_px=0.0)
+    assert det.detect_deblurred(det.detect(image)) is None and calls == [1]
