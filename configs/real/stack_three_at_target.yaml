@@ -54,11 +54,9 @@ detector:
   corner_offset_px: -0.5
   # Motion-blur retry (league_ms.perception.deblur): measure the frame's blur stroke on its
   # decoded tags, Wiener-deconvolve around them and detect again where an object is missing.
-  # Off: on the hard bench it finds 71 -> 84 % of the 5 px blurred object-frames with no pose
-  # beyond the bound and now adds ~0.1 ms to sharp and ~2.5 ms to blurred 1280x720 frames, but
-  # noise 9 frames measured 15.2-15.7 ms CPU with or without it on the shared cores of the
-  # last run (> the 15 ms target; 13.2 ms before), so it is not switched on (docs/benchmarks.md).
-  deblur: false
+  # On the hard bench it finds 71 -> 84 % of the 5 px blurred object-frames with no pose beyond
+  # the bound, at 10.8-14.4 ms CPU per 1280x720 frame on one thread (docs/benchmarks.md).
+  deblur: true
   deblur_max_px: 7.0          # 11x11 kernels: 20 px tags still have enough pixels to fit one
   deblur_ref_min_side_px: 16.0  # the ~20 px tags of far views measure the stroke to ~5 deg
   deblur_roi_sides: 2.0       # around each decoded tag: its cube and the one stacked on it
