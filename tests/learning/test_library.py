@@ -233,7 +233,9 @@ def test_a_manifest_config_out_of_range_is_a_library_error(tmp_path):
         lib.load(PICK, LAYOUT)
 
 
-@pytest.mark.parametrize("library", ["stack_at_target", "peg_in_hole", "stow_hammer"])
+@pytest.mark.parametrize(
+    "library", ["stack_at_target", "peg_in_hole", "stow_hammer", "make_coffee"]
+)
 def test_shipped_libraries_verify_without_a_warning(library, capsys):
     lib = SkillLibrary(Path(__file__).resolve().parents[2] / "skills" / library)
     assert lib.names()
