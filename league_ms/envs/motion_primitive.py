@@ -324,10 +324,11 @@ class MotionPrimitive:
     def _holding(self, env: Any, r: _MotionRun) -> np.ndarray:
         """bool [N]: envs that hold still at the TCP (opening the gripper, or easing the
         controller's target onto the TCP: at most SETTLE_STEPS steps) before they lift."""
-        lagging = target_lag(env).cpu().numpy() > SETTLE_LAG
-        settling = r.settle_first & lagging & (r.prep_steps < SETTLE_STEPS)
-        nudging = r.nudge_first & (r.prep_steps < NUDGE_STEPS)
-        return self._still_opening(r) | settling | nudging
+        holding = self._still_opening(r) | (r.nudge_first & (r.prep_steps < NUDGE_STEPS))
+        settling = r.settle_first & (r.prep_steps < SETTLE_STEPS)
+        if settling.any():  # the live lag, only where a settle may still be under way
+            settling &= target_lag(env).cpu().numpy() > SETTLE_LAG
+        return holding | settling
 
     def _submit(self, env: Any, rows: np.ndarray) -> None:
         from league_ms.motion.approach import ApproachRequest

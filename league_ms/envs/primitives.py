@@ -168,13 +168,14 @@ class _GoalWaypoints(WaypointController):
         Closed), and a learned Push ended with the controller's target 6 cm out and 9 cm under
         the TCP, hooked on the bar: the first rise pulled that drawer 65 mm open again."""
         fresh = self._opened_steps < 0
-        hold = self.env.gripper_hold_action()
-        self._opening = torch.where(fresh, hold < grip - 0.1, self._opening)
-        if self.env.transitions[self.operator].held is None:  # approaches only
-            lagging = target_lag(self.env, s) > SETTLE_LAG
-            self._settling = torch.where(fresh, lagging, self._settling)
-            nudge = closing_nudge(self.env, s).norm(dim=-1) > 0
-            self._nudging = torch.where(fresh, nudge, self._nudging)
+        if bool(fresh.any()):  # decided once per run, at its first step
+            hold = self.env.gripper_hold_action()
+            self._opening = torch.where(fresh, hold < grip - 0.1, self._opening)
+            if self.env.transitions[self.operator].held is None:  # approaches only
+                lagging = target_lag(self.env, s) > SETTLE_LAG
+                self._settling = torch.where(fresh, lagging, self._settling)
+                nudge = closing_nudge(self.env, s).norm(dim=-1) > 0
+                self._nudging = torch.where(fresh, nudge, self._nudging)
         self._opened_steps = torch.where(fresh, 0, self._opened_steps + 1)
         k = self._opened_steps
         snap = self._settling & (k < 1)
@@ -194,8 +195,9 @@ class _GoalWaypoints(WaypointController):
         rise[:, 2] = torch.maximum(rise[:, 2], transit)
         # in place = where the TCP is, not the controller's target: a Pull that ended pulling
         # against the drawer left its target 1-2 cm out, and holding that dragged the drawer out
-        still = s.tcp[:, :3] + NUDGE_LEAD * closing_nudge(self.env, s)
-        rise = torch.where(releasing[:, None], still, rise)
+        if bool(releasing.any()):
+            still = s.tcp[:, :3] + NUDGE_LEAD * closing_nudge(self.env, s)
+            rise = torch.where(releasing[:, None], still, rise)
         high = g.tcp_pos.clone()
         high[:, 2] = torch.maximum(high[:, 2], transit)
         _, ctrl_yaw = self.controller_target()
