@@ -127,6 +127,8 @@ class MakeCoffeeEnv(ArticulatedTaskEnv):
     PICK_YAW_PERIOD = math.pi
     """The pod is grasped across its y axis: with its x axis along the drawer's sliding axis
     (as reset), the fingers close across the tray, where the open fingers fit."""
+    REFERENCE_CABINET = "cabinet"
+    """The one cabinet frames Pull and Push (it stands where StowHammer's cabinet0 does)."""
     config: MakeCoffeeConfig
 
     # ----------------------------------------------------------------------------------------

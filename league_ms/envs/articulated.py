@@ -39,7 +39,13 @@ from league_ms.envs.geometry import (
 from league_ms.envs.grasp import GraspDetector, PairwiseContactForces
 from league_ms.envs.pieces import DrawerCabinet, DrawerCabinetGeometry
 from league_ms.envs.scripted import ScriptedSkillConfig, WaypointController
-from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
+from league_ms.envs.transitions import (
+    ObjectFrame,
+    TransitionGoal,
+    approach_goal,
+    carry_goal,
+    transition,
+)
 
 HANDLE_GRIP = 0.0
 """Gripper command at a handle: half open (3 cm between the fingers), because the bar stands
@@ -119,6 +125,8 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
     CONFIG_CLASS = ArticulatedTaskConfig
     PICK_YAW_PERIOD: ClassVar[float] = math.pi
     """Grasp symmetry of the scripted Pick (pi: elongated objects grasped across their axis)."""
+    REFERENCE_CABINET: ClassVar[str] = "cabinet0"
+    """The cabinet every drawer is shown as to Pull and Push (`drawer_frame`)."""
     config: ArticulatedTaskConfig
 
     # ----------------------------------------------------------------------------------------
@@ -480,19 +488,44 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         inward = inward / inward.norm(dim=-1, keepdim=True).clamp(min=1e-9)
         return torch.where(near.any(dim=-1)[:, None], inward, torch.zeros_like(inward))
 
+    def drawer_frame(self, feats: dict[str, torch.Tensor], obj: torch.Tensor) -> ObjectFrame:
+        """Pull's and Push's object frame (league_ms.envs.extract): every drawer is shown as
+        the drawer of `REFERENCE_CABINET`, its carcass moved and turned onto that one's, so
+        one policy pulls and pushes each drawer along its own axis (StowHammer's cabinet1
+        stands to the left and opens along -y; cabinet0 in front opens toward the robot). The
+        point moved is where the handle is when the drawer is closed (the handle less its
+        extension along its outward x axis), a point of the carcass: the drawer still moves in
+        the frame as it opens. The reference cabinet is shown as it is, jitter included."""
+        closed, yaw = [], []
+        for name in self.cabinet_names:
+            x = feats[name]
+            out = local_x_axis(x[:, 3:7])
+            ext = x[:, self.feature_layout(name).slice("extension")]
+            closed.append(x[:, :2] - ext * out[:, :2])
+            yaw.append(yaw_of(x[:, 3:7]))
+        closed_t, yaw_t = torch.stack(closed, 1), torch.stack(yaw, 1)  # [N, C, 2], [N, C]
+        rows = torch.arange(len(obj), device=obj.device)
+        k = self._c_slot[obj]
+        ref = self.cabinet_names.index(self.REFERENCE_CABINET)
+        return ObjectFrame(
+            pivot=closed_t[rows, k],
+            to=closed_t[:, ref],
+            turn=wrap_angle(yaw_t[rows, k] - yaw_t[:, ref]),
+        )
+
     def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         handle = s.take(s.pose, args[:, :1])[:, 0]
         hp = handle[:, :3]
         yaw = wrist_neutral_yaw(yaw_of(handle[:, 3:]) + math.pi / 2, math.pi, hp)
         return approach_goal(hp, yaw, height, HANDLE_GRIP)
 
-    @transition("Pull", target=0)
+    @transition("Pull", target=0, frame="drawer_frame")
     def transition_pull(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         """TCP `height` above the centre of ?c's handle bar, fingers across the bar, half
         open (`HANDLE_GRIP`), as the scripted Pull grasps it."""
         return self._handle_goal(s, args, height)
 
-    @transition("Push", target=0)
+    @transition("Push", target=0, frame="drawer_frame")
     def transition_push(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         """As Pull: `height` above ?c's handle bar (of the open drawer), fingers across it."""
         return self._handle_goal(s, args, height)

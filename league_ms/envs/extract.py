@@ -5,6 +5,16 @@ order, and nothing else, so every ground instance of a lifted operator shares on
 (Pick(cube1, table) and Pick(cube2, target) differ only in what fills the slots). With
 `full_state` every object's features and a one-hot of the binding instead (the Symb+RL
 ablation). The layout depends on the lifted operator only; it is saved with the skill's weights.
+
+Object frame: where the task declares a `frame` for the operator's transition primitive
+(`@transition(..., frame="method")`), the observation is taken with the scene moved and turned
+about the vertical as that method says (an `ObjectFrame`: StowHammer shows every drawer as
+cabinet0's), and the policy's dx, dy are turned back before they reach the controller
+(`SkillObservation.env_action`). Why: Pull of a drawer in front of the robot that opens toward
+it and Pull of one to its left that opens sideways are one motion in the drawer's frame but two
+in the base frame; the one shared policy, learned on the first, pulled the second diagonally
+until it bound (and, shown it turned but not moved, it still pushed toward where the first
+drawer stands). z is left alone: heights mean the same everywhere.
 """
 
 from __future__ import annotations
@@ -14,7 +24,9 @@ from typing import Any
 import torch
 
 from league_ms.envs import control
+from league_ms.envs.geometry import quat_multiply, yaw_quat
 from league_ms.envs.symbolic_env import POSE_DIM
+from league_ms.envs.transitions import ObjectFrame
 from league_ms.learning.layout import ObservationLayout
 from league_ms.symbolic.structs import LiftedOperator
 
@@ -115,6 +127,34 @@ class SkillObservation:
         self.layout = ObservationLayout.of(segments)
         self.dim = self.layout.dim
         self._n_objects = len(env.objects)
+        spec = None if full_state else env.transitions.get(self.operator.name)
+        self.frame_param: int | None = None
+        """Parameter whose object frames the observation (None: the base frame)."""
+        self.frame_method: str | None = None
+        """The env method that frames it (`TransitionSpec.frame`)."""
+        if spec is not None and spec.frame is not None:
+            self.frame_param, self.frame_method = spec.target, spec.frame
+
+    def object_frame(
+        self, op_ids: torch.Tensor, feats: dict[str, torch.Tensor] | None = None
+    ) -> ObjectFrame | None:
+        """Where the skill sees its framing object, per env; None without an object frame."""
+        if self.frame_param is None:
+            return None
+        env = self.env
+        obj = env.op_tables.args[env.ground_operator_ids(op_ids)][:, self.frame_param]
+        feats = env.object_features() if feats is None else feats
+        return getattr(env, self.frame_method)(feats, obj)
+
+    def env_action(self, action: torch.Tensor, op_ids: torch.Tensor) -> torch.Tensor:
+        """The policy's [N, 5] action as the controller takes it: dx, dy turned from the
+        heading frame back into the base frame (unchanged without a heading frame)."""
+        frame = self.object_frame(op_ids)
+        if frame is None:
+            return action
+        out = action.clone()
+        out[:, :2] = _turn_xy(action[:, :2], frame.turn)
+        return out
 
     def robot_state(self) -> torch.Tensor:
         env = self.env
@@ -158,11 +198,18 @@ class SkillObservation:
         args = env.op_tables.args[ids]  # [N, max_arity]
         feats = env.object_features()
         robot = self.robot_state()
-        parts = [robot]
         arange = torch.arange(env.num_envs, device=env.device)
+        xs = []
         for p, (_, blocks, members) in enumerate(self._slots):
             table = self._slot_table(feats, blocks, members)
-            x = table[:, members[0]] if self.full_state else table[arange, args[:, p]]
+            xs.append(table[:, members[0]] if self.full_state else table[arange, args[:, p]])
+        frame = self.object_frame(op_ids, feats)
+        if frame is not None:  # the scene turned by -turn about the pivot, the pivot moved
+            f = (-frame.turn, frame.pivot, frame.to)
+            robot = _frame_robot(robot, *f)
+            xs = [_frame_pose(x, *f) for x in xs]
+        parts = [robot]
+        for x in xs:
             parts.append(x)
             if self.relative_positions:
                 parts.append(x[:, :3] - robot[:, :3])
@@ -170,3 +217,49 @@ class SkillObservation:
             for p in range(len(self.operator.parameters)):
                 parts.append(torch.nn.functional.one_hot(args[:, p], self._n_objects).float())
         return torch.cat(parts, -1)
+
+
+def _turn_xy(v: torch.Tensor, turn: torch.Tensor) -> torch.Tensor:
+    """[N, 2] vectors turned by `turn` [N] (rad) about +z."""
+    c, s = torch.cos(turn), torch.sin(turn)
+    return torch.stack((c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]), -1)
+
+
+def _frame_point(
+    p: torch.Tensor, turn: torch.Tensor, pivot: torch.Tensor, to: torch.Tensor
+) -> torch.Tensor:
+    """[N, 3] points turned by `turn` about the vertical through `pivot` [N, 2] (x, y), the
+    pivot then moved to `to` [N, 2]; z unchanged."""
+    out = p.clone()
+    out[:, :2] = to + _turn_xy(p[:, :2] - pivot, turn)
+    return out
+
+
+def _frame_robot(
+    robot: torch.Tensor, turn: torch.Tensor, pivot: torch.Tensor, to: torch.Tensor
+) -> torch.Tensor:
+    """ROBOT_SEGMENTS in the object frame: the TCP position moved with the scene, both rotation
+    columns and the controller's lead (directions) turned."""
+    out = robot.clone()
+    out[:, 0:3] = _frame_point(robot[:, 0:3], turn, pivot, to)
+    for col in (3, 6, 10):  # rot6d column 0, column 1, target lead
+        out[:, col : col + 2] = _turn_xy(robot[:, col : col + 2], turn)
+    # The parallel gripper is the same gripper turned a half turn about its axis, and the
+    # primitive picks whichever half turn keeps the wrist near its centre, which differs
+    # between a drawer in front and one to the side. Show the one whose x axis points along
+    # the frame's +y (a half turn about the tool axis negates both rotation columns), so
+    # the policy sees one grasp, not two.
+    flip = out[:, 4] < 0.0
+    out[:, 3:9] = torch.where(flip[:, None], -out[:, 3:9], out[:, 3:9])
+    return out
+
+
+def _frame_pose(
+    x: torch.Tensor, turn: torch.Tensor, pivot: torch.Tensor, to: torch.Tensor
+) -> torch.Tensor:
+    """An object's features in the object frame: its pose (position, wxyz quaternion) moved and
+    turned with the scene; the extras after the pose (sizes, extensions) stay as they are."""
+    out = x.clone()
+    out[:, 0:3] = _frame_point(x[:, 0:3], turn, pivot, to)
+    out[:, 3:7] = quat_multiply(yaw_quat(turn), x[:, 3:7])
+    return out

@@ -16,7 +16,8 @@ Pick(cube1, table) or Pick(cube2, target). Then
   R_psi counts as 0 and success cannot be reached (a Place that drops its cube onto the
   target region instead of carrying it to the parking spot has failed, not succeeded);
 * action = the 5-DoF [dx, dy, dz, dyaw, grip] (league_ms.envs.control), advertised as the box
-  `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`);
+  `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`); for an operator
+  with a heading frame, observation and dx, dy are in that frame (league_ms.envs.extract);
 * optionally the transition primitive the task declares for op runs at reset first: the TCP
   0.04 m from op's object, or the held object 0.04 m from its placement position
   (league_ms.envs.primitives: OMPL with a scripted fallback, or 5-DoF waypoints).
@@ -288,7 +289,7 @@ class SkillEnv:
         no policy step, no reward, never done."""
         cfg, env = self.cfg, self.env
         a = torch.as_tensor(action, dtype=torch.float32, device=self.device)
-        a = a.reshape(self.num_envs, self.act_dim)
+        a = self.extract.env_action(a.reshape(self.num_envs, self.act_dim), self.op_ids)
         active = ~self.in_primitive
         if not bool(active.all()):
             a = torch.where(active[:, None], a, self.approach.act(env))

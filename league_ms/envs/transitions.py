@@ -44,6 +44,14 @@ class TransitionSpec:
     """Parameter whose object or placement position is of interest."""
     held: int | None = None
     """Parameter of the object the gripper holds at the start (a carrying primitive), or None."""
+    frame: str | None = None
+    """If set, the name of the env method that frames the skill (league_ms.envs.extract):
+    `method(features, obj)` with the env's `object_features()` and the [N] target objects
+    returns `ObjectFrame` (pivot, to, turn). The skill's observation is taken with the scene
+    turned by -turn about the vertical through pivot and pivot moved to `to`, and the policy's
+    dx, dy are turned back. So one lifted policy serves instances whose objects stand elsewhere
+    and face other ways (a drawer in front of the robot that opens toward it, and one to its
+    left that opens sideways)."""
 
     def __post_init__(self) -> None:
         if self.target < 0 or (self.held is not None and self.held < 0):
@@ -58,6 +66,18 @@ class TransitionSpec:
     def kind(self) -> str:
         """ "carry" (the held object is carried to its placement position) or "approach"."""
         return "carry" if self.held is not None else "approach"
+
+
+@dataclass
+class ObjectFrame:
+    """Where a skill sees its target object (`TransitionSpec.frame`), per env, base frame."""
+
+    pivot: torch.Tensor
+    """[N, 2] the point of the object that is moved (x, y; m)."""
+    to: torch.Tensor
+    """[N, 2] where it is shown."""
+    turn: torch.Tensor
+    """[N] the object's heading minus the heading it is shown with (rad)."""
 
 
 @dataclass
@@ -80,15 +100,19 @@ class TransitionGoal:
 
 
 def transition(
-    operator: str, target: int, held: int | None = None
+    operator: str,
+    target: int,
+    held: int | None = None,
+    frame: str | None = None,
 ) -> Callable[[Callable], Callable]:
-    """Mark a LeagueTaskEnv method as the transition goal of lifted operator `operator`.
+    """Mark a LeagueTaskEnv method as the transition goal of lifted operator `operator`
+    (`frame`: the skill's object frame, see `TransitionSpec.frame`).
 
     The method is called as `method(s: StepState, args: [N, arity] object indices, height: m)`
     and returns a `TransitionGoal`; it is re-evaluated on every step of the scripted primitive,
     so goals that depend on the grasp offset or on moving parts close the loop.
     """
-    spec = TransitionSpec(operator, target, held)
+    spec = TransitionSpec(operator, target, held, frame)
 
     def mark(fn: Callable) -> Callable:
         fn._league_transition = spec  # type: ignore[attr-defined]

@@ -203,7 +203,7 @@ def _exec_config(task_id: str, horizon: int | None, skills: str = "scripted"):
 
 def eval_main(cfg: EvalCLIConfig) -> int:
     from league_ms.envs.factory import make_task_env
-    from league_ms.league.evaluation import evaluate_goal
+    from league_ms.league.evaluation import evaluate_goal, format_attempts
     from league_ms.league.video import record_frames, write_video
 
     task_id = resolve_task(cfg.task)
@@ -234,6 +234,7 @@ def eval_main(cfg: EvalCLIConfig) -> int:
             f"{task_id} goal {goal}: task progress {ev.progress_mean:.3f} "
             f"+- {ev.progress_std:.3f}, success {ev.success_rate:.2f} over {cfg.episodes} episodes"
         )
+        print(f"  skill successes / attempts: {format_attempts(ev.attempts)}")
     env.close()
     if cfg.out:
         lines = ["| goal | episodes | task progress | success |", "|---|---|---|---|"]

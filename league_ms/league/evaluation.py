@@ -41,6 +41,7 @@ class GoalEvaluation:
             "progress_std": self.progress_std,
             "success_rate": self.success_rate,
             "proficiency": skill_proficiency(self.attempts),
+            "attempts": attempt_counts(self.attempts),
         }
 
 
@@ -50,6 +51,22 @@ def skill_proficiency(attempts: Sequence[SkillAttempt]) -> dict[str, float]:
     for a in attempts:
         sums.setdefault(a.operator, []).append(a.reward)
     return {op: sum(v) / len(v) for op, v in sorted(sums.items())}
+
+
+def attempt_counts(attempts: Sequence[SkillAttempt]) -> dict[str, list[int]]:
+    """Per ground operator, in order of first attempt: [successes, attempts]. Where a plan
+    stops is where the successes fall short of the attempts."""
+    counts: dict[str, list[int]] = {}
+    for a in attempts:
+        c = counts.setdefault(str(a.ground_op), [0, 0])
+        c[0] += int(a.success)
+        c[1] += 1
+    return counts
+
+
+def format_attempts(attempts: Sequence[SkillAttempt]) -> str:
+    """`Pull(cabinet0) 4/4, Pick(hammer0, cabinet0) 4/4, ...`: successes / attempts."""
+    return ", ".join(f"{op} {ok}/{n}" for op, (ok, n) in attempt_counts(attempts).items())
 
 
 def fresh_episode_options(env: LeagueTaskEnv) -> dict[str, Any]:

@@ -59,5 +59,7 @@ class LearnedSkill:
 
     @torch.no_grad()
     def act(self, env: LeagueTaskEnv, op_ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        obs = self.observation(env)(_own_ids(env, self.operator, op_ids, mask))
-        return self.learner.act(obs, deterministic=self.deterministic)
+        extract = self.observation(env)
+        ids = _own_ids(env, self.operator, op_ids, mask)
+        action = self.learner.act(extract(ids), deterministic=self.deterministic)
+        return extract.env_action(torch.as_tensor(action, device=env.device), ids)

@@ -414,3 +414,107 @@ def test_closing_nudge_points_into_a_just_closed_drawer_only(env) -> None:
     assert torch.equal(u.closing_nudge(at_open), torch.zeros(1, 3))
     env.reset(seed=3)  # the TCP far from both handles
     assert torch.equal(u.closing_nudge(u.step_state()), torch.zeros(1, 3))
+
+
+# ------------------------------------------------------------------------------------------
+# Pull and Push in the drawer's own frame (league_ms.envs.extract, `DRAWER_FRAME`)
+
+
+@pytest.fixture(scope="module")
+def still_env():
+    """StowHammer without the cabinets' reset jitter: cabinet0 at its nominal pose."""
+    from tasks.stow_hammer import StowHammerConfig
+
+    e = gym.make(
+        "StowHammer-v0",
+        obs_mode="state",
+        render_backend="none",
+        config=StowHammerConfig(cabinet_jitter=0.0),
+    )
+    yield e
+    e.close()
+
+
+def _at_handle(env, operator: str, cabinet: str, seed: int):
+    """Reset, run `operator`'s scripted primitive to `cabinet`'s handle; the op ids."""
+    u = env.unwrapped
+    env.reset(seed=seed)
+    ids = torch.tensor([u.ground_operator_index[ground(u, f"{operator}({cabinet})")]])
+    reached = make_primitive(u, operator, "scripted")(u, ids, torch.ones(1, dtype=torch.bool))
+    assert bool(reached.all()), f"{operator}({cabinet}): primitive did not reach the handle"
+    return ids
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_both_drawers_look_alike_to_pull(still_env, seed: int) -> None:
+    """At their handles, Pull(cabinet1) (left, opening along -y) observes what Pull(cabinet0)
+    (in front, opening along -x) observes: positions within 1.5 cm (where the primitive ended),
+    the TCP's axes within 0.1 (the gripper's tilt), the drawer's own features exactly."""
+    from league_ms.envs.extract import SkillObservation
+
+    u = still_env.unwrapped
+    extract = SkillObservation(u, "Pull")
+    sl = extract.layout.slices()
+    obs = {}
+    for cabinet in ("cabinet0", "cabinet1"):
+        obs[cabinet] = extract(_at_handle(still_env, "Pull", cabinet, seed))[0]
+    a, b = obs["cabinet0"], obs["cabinet1"]
+    for name in ("robot.tcp_pos", "?c.rel_tcp"):
+        assert torch.allclose(a[sl[name]], b[sl[name]], atol=0.015), (
+            name,
+            a[sl[name]],
+            b[sl[name]],
+        )
+    assert torch.allclose(a[sl["robot.tcp_rot6d"]], b[sl["robot.tcp_rot6d"]], atol=0.12)
+    assert torch.allclose(a[sl["?c.pose"]], b[sl["?c.pose"]], atol=1e-3)
+    for name in ("?c.extension", "?c.travel"):
+        assert torch.allclose(a[sl[name]], b[sl[name]], atol=1e-6)
+    # the base frame shows two different scenes: cabinet1's handle 15 cm away, turned 90 deg
+    seen_plain = still_env.unwrapped.object_features()["cabinet1"][0, :2]
+    assert float(torch.linalg.norm(seen_plain - b[sl["?c.pose"]][:2])) > 0.1
+
+
+@pytest.mark.parametrize("seed", [2, 7])
+def test_cabinet0_is_seen_as_it_is_jitter_and_opening_included(env, seed: int) -> None:
+    """The frame is cabinet0's own: its observation is the plain base-frame one wherever the
+    reset put it, also with its drawer pulled open (the handle moves in the frame)."""
+    from league_ms.envs.extract import SkillObservation
+
+    u = env.unwrapped
+    extract = SkillObservation(u, "Push")
+    plain = SkillObservation(u, "Push")
+    plain.frame_param = None
+    ids = _at_handle(env, "Push", "cabinet0", seed)
+    assert torch.allclose(extract(ids), plain(ids), atol=1e-5)
+    assert float(extract.object_frame(ids).turn.abs()) < 1e-5
+    sl = extract.layout.slices()
+    before = extract(ids)[0, sl["?c.pose"]][:2].clone()
+    state = u.get_state_dict()
+    u.cabinets[0].set_extension(torch.tensor([0.06]))
+    try:
+        env.step(HOLD)
+        ext = float(u.extensions()[0, 0])
+        assert ext > 0.03, ext
+        moved = extract(ids)[0, sl["?c.pose"]][:2] - before
+        assert abs(float(moved[0]) + ext) < 2e-3 and abs(float(moved[1])) < 2e-3, (moved, ext)
+    finally:
+        u.set_state_dict(state)
+
+
+@pytest.mark.parametrize("cabinet, inward", [("cabinet0", (1.0, 0.0)), ("cabinet1", (0.0, 1.0))])
+def test_the_skills_dx_points_into_the_drawer(still_env, cabinet: str, inward) -> None:
+    """+dx of Pull's policy moves the TCP into the drawer's cabinet, whichever way it opens:
+    +x of the base for cabinet0, +y for cabinet1 (whose drawer slides out along -y)."""
+    from league_ms.envs.extract import SkillObservation
+
+    u = still_env.unwrapped
+    extract = SkillObservation(u, "Pull")
+    ids = _at_handle(still_env, "Pull", cabinet, 1)
+    start = u.step_state().tcp[0, :2].clone()
+    for _ in range(4):
+        a = torch.tensor([[0.25, 0.0, 0.0, 0.0, 0.0]])
+        still_env.step(extract.env_action(a, ids))
+    moved = u.step_state().tcp[0, :2] - start
+    along = float(moved @ torch.tensor(inward))
+    assert along > 0.03, (cabinet, moved)
+    assert abs(float(moved @ torch.tensor(inward[::-1]))) < 0.3 * along, (cabinet, moved)
