@@ -148,7 +148,8 @@ class SkillObservation:
 
     def env_action(self, action: torch.Tensor, op_ids: torch.Tensor) -> torch.Tensor:
         """The policy's [N, 5] action as the controller takes it: dx, dy turned from the
-        heading frame back into the base frame (unchanged without a heading frame)."""
+        object frame back into the base frame (unchanged without an object frame; dz, dyaw and
+        the gripper mean the same in both)."""
         frame = self.object_frame(op_ids)
         if frame is None:
             return action

@@ -17,7 +17,7 @@ Pick(cube1, table) or Pick(cube2, target). Then
   target region instead of carrying it to the parking spot has failed, not succeeded);
 * action = the 5-DoF [dx, dy, dz, dyaw, grip] (league_ms.envs.control), advertised as the box
   `action_low`..`action_high` inside [-1, 1] (`SkillEnvConfig.action_bound`); for an operator
-  with a heading frame, observation and dx, dy are in that frame (league_ms.envs.extract);
+  with an object frame, observation and dx, dy are in that frame (league_ms.envs.extract);
 * optionally the transition primitive the task declares for op runs at reset first: the TCP
   0.04 m from op's object, or the held object 0.04 m from its placement position
   (league_ms.envs.primitives: OMPL with a scripted fallback, or 5-DoF waypoints).
