@@ -56,6 +56,9 @@ AT_BAR_RADIUS = 0.06
 (`ArticulatedTaskEnv.release_grip`)..."""
 AT_BAR_CLEARANCE = 0.03
 """...within this far (m) past either end of the bar: the fingers' half width and a margin."""
+BAR_INWARD = 0.01
+"""A TCP at a bar and more than this (m) on the drawer-front side of it is inward of the bar
+(`ArticulatedTaskEnv.release_grip`: no opening there)."""
 NUDGE_BAND = 0.01
 """A drawer this far (m) past `closed_extension`, or Closed, gets a primitive's closing nudge
 (`ArticulatedTaskEnv.closing_nudge`)."""
@@ -470,8 +473,14 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         handle bar: `HANDLE_GRIP` at a bar, else fully open (1). Why: the bar stands 3 cm off
         the drawer front, so fingers opened wide there push the drawer in (an open drawer lost
         Open before Pick acted), and fingers still closed on it drag it along as they rise."""
-        at_bar, _ = self._at_bar(s)
-        return torch.where(at_bar.any(dim=-1), HANDLE_GRIP, 1.0)
+        at_bar, handles = self._at_bar(s)
+        grip = torch.where(at_bar.any(dim=-1), HANDLE_GRIP, 1.0)
+        # Inward of the bar (between it and the drawer front, where a Push may end), opening
+        # moves the outer finger onto the bar's inner face and pushes the drawer out (7 -> 20
+        # mm after a learned Push): keep the fingers as they are until the primitive has risen.
+        local_x = to_local(handles, s.tcp[:, None, :3])[..., 0]
+        inward = (at_bar & (local_x < -BAR_INWARD)).any(dim=-1)
+        return torch.where(inward, self.gripper_hold_action(), grip)
 
     def closing_nudge(self, s: StepState) -> torch.Tensor:
         """[N, 3] unit direction (base frame) a primitive first pushes along, at bar height,
@@ -480,6 +489,9 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         holds, at the threshold, and the arm letting go of the bar moved that drawer 2-3 mm
         back out, so the next skill started with Closed lost (a side effect it never caused)."""
         at_bar, handles = self._at_bar(s)
+        # not from inward of the bar: the fingers are past it, pushing on the drawer front's
+        # top edge, and a nudge there dragged the drawer out (7 -> 27 mm after a learned Push)
+        at_bar = at_bar & (to_local(handles, s.tcp[:, None, :3])[..., 0] >= -BAR_INWARD)
         near = at_bar & (s.extra["ext"] <= self.config.closed_extension + NUDGE_BAND)
         rows = torch.arange(handles.shape[0], device=handles.device)
         k = near.float().argmax(dim=-1)

@@ -372,15 +372,28 @@ of a training run: the drawer at Closed's threshold (9.6-10 mm), the controller'
 out from and 9 cm under the TCP, the fingers hooked on the bar."""
 
 
+AFTER_INWARD_PUSH = Path(__file__).parent / "data" / "stow_hammer_after_learned_push_inward.pt"
+"""Two simulator states at the start of Pull(cabinet1), right after a learned Push(cabinet0) of
+the fine-tuning run in the drawer frame: the drawer at 2-7 mm, the TCP 3.5 cm *inward* of the
+bar (between bar and drawer front) and 2 cm above it, the fingers 2.5 cm apart."""
+
+
 SAVED_STARTS = {
     # saved states, the primitive's operator, the atom the previous skill made, the regression
     "after a learned Pull": (AFTER_LEARNED_PULL, "Pick(hammer0)", "Open(cabinet0)"),
     "after a learned Push": (AFTER_LEARNED_PUSH, "Pull(cabinet1)", "Closed(cabinet0)"),
+    "after a Push that ends inward of the bar": (
+        AFTER_INWARD_PUSH,
+        "Pull(cabinet1)",
+        "Closed(cabinet0)",
+    ),
 }
 """Rising straight up from under the bar (the learned Pull's end) dragged the drawer 1-2 cm
 closed; lifting from the learned Push's lagging controller target dragged cabinet0 65-120 mm
 open again, and with the target snapped onto the TCP still 2-3 mm (past Closed). The primitive
-now releases in place, snaps the target onto the TCP, and nudges a just-closed drawer in."""
+now releases in place, snaps the target onto the TCP, and nudges a just-closed drawer in. From
+inward of the bar, opening the fingers there pushed the bar out: 7 -> 20 mm (Closed lost); the
+primitive now keeps the fingers as they are until it has risen."""
 
 
 @pytest.mark.parametrize("mode", ["scripted", "motion"])
@@ -518,3 +531,19 @@ def test_the_skills_dx_points_into_the_drawer(still_env, cabinet: str, inward) -
     along = float(moved @ torch.tensor(inward))
     assert along > 0.03, (cabinet, moved)
     assert abs(float(moved @ torch.tensor(inward[::-1]))) < 0.3 * along, (cabinet, moved)
+
+
+def test_inward_of_the_bar_the_primitive_neither_opens_nor_nudges(env) -> None:
+    """A TCP between the bar and the drawer front keeps its fingers and gets no nudge; the same
+    arm at the bar (the learned Push of the earlier saved states) gets both as before."""
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.set_state_dict(torch.load(AFTER_INWARD_PUSH, weights_only=False)[0])
+    s = u.step_state()
+    assert torch.allclose(u.release_grip(s), u.gripper_hold_action())
+    assert float(u.release_grip(s)[0]) < HANDLE_GRIP  # more closed than the half-open release
+    assert float(u.closing_nudge(s).norm()) == 0.0
+    u.set_state_dict(torch.load(AFTER_LEARNED_PUSH, weights_only=False)[0])
+    s = u.step_state()
+    assert float(u.release_grip(s)[0]) == HANDLE_GRIP
+    assert float(u.closing_nudge(s).norm()) > 0.99
