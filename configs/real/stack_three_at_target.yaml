@@ -61,6 +61,18 @@ detector:
   deblur_ref_min_side_px: 16.0  # the ~20 px tags of far views measure the stroke to ~5 deg
   deblur_roi_sides: 2.0       # around each decoded tag: its cube and the one stacked on it
   deblur_min_edge_blur_px: 1.0  # no fit when every reference tag's edges look sharp
+  deblur_small_max_px: 6.0    # 16-17 px tags: a 9x9 footprint when the 11x11 one does not fit
+  # Blind retry: no accepted tag of >= 16 px to measure the blur on. Deconvolve the 2 regions of
+  # highest local contrast under stroke hypotheses (4 and 5.5 px x 6 directions) until a tag
+  # decodes, measure the stroke on it, then retry as above with the measured stroke.
+  deblur_blind: true
+  deblur_blind_regions: 1
+  deblur_blind_region_frac: 0.125
+  deblur_blind_min_px: 4.0
+  deblur_blind_max_px: 5.5
+  deblur_blind_length_step_px: 1.5
+  deblur_blind_angle_step_deg: 30.0
+  deblur_blind_max_isotropy: 0.65  # sharp frames' strongest regions read ~0.84, 5 px blur ~0.44
 
 # 4 cm cubes: a 3 cm tag on the top and a 2.4 cm one on each side face (whichever faces the
 # camera after a random yaw). The side tags sit 4 mm below the face centre: in a stack, the cube

@@ -275,3 +275,85 @@ def wiener_deconvolve(
     spectrum = cv2.mulSpectrums(cv2.mulSpectrums(image, K, 0, conjB=True), inv, 0)
     out = cv2.idft(spectrum, flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
     return np.clip(out[pad : pad + h, pad : pad + w] + 0.5, 0, 255).astype(np.uint8)
+
+
+def contrast_peaks(
+    gray: NDArray[np.uint8], count: int, separation_px: float, scale: int = 4, window: int = 5
+) -> list[tuple[float, float]]:
+    """Centres (x, y, full-resolution pixels) of the `count` places of highest local contrast
+    (max - min grey level over `window` x `scale` pixels, on an image shrunk `scale` times),
+    at least `separation_px` apart; strongest first. A printed tag's black square inside its
+    white ring is the darkest-next-to-brightest pattern of most scenes, and stays so under
+    motion blur that keeps it from decoding."""
+    h, w = gray.shape
+    small = cv2.resize(gray, (w // scale, h // scale), interpolation=cv2.INTER_AREA)
+    k = np.ones((window, window), np.uint8)
+    c = cv2.dilate(small, k).astype(np.float32) - cv2.erode(small, k).astype(np.float32)
+    r = int(np.ceil(separation_px / scale))
+    out: list[tuple[float, float]] = []
+    for _ in range(count):
+        i = int(np.argmax(c))
+        y, x = divmod(i, c.shape[1])
+        if c[y, x] <= 0:
+            break
+        out.append((x * scale + scale / 2.0, y * scale + scale / 2.0))
+        c[max(y - r, 0) : y + r + 1, max(x - r, 0) : x + r + 1] = 0.0
+    return out
+
+
+def gradient_isotropy(gray: NDArray[np.uint8]) -> float:
+    """Smaller / larger eigenvalue of the region's gradient structure tensor, in [0, 1]: near 1
+    where edges of every direction are equally sharp, small where one direction's gradients
+    were smeared away, as motion blur does (on the hard bench's brightest tag regions: median
+    0.84 sharp, 0.44 with 5 px of motion blur)."""
+    img = gray.astype(np.float32)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1)
+    xx, yy, xy = float(np.sum(gx * gx)), float(np.sum(gy * gy)), float(np.sum(gx * gy))
+    half_trace = 0.5 * (xx + yy)
+    disc = float(np.sqrt(max(half_trace * half_trace - (xx * yy - xy * xy), 0.0)))
+    return (half_trace - disc) / max(half_trace + disc, 1e-9)
+
+
+@lru_cache(maxsize=256)
+def _stroke_spectrum(
+    height: int, width: int, length_q: int, angle_deg: int, radius: int, nsr: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """CCS spectrum K of `stroke_kernel(length_q / 4, angle_deg)` on an H x W grid (centred at
+    the origin) and the real spectrum 1 / (|K|^2 + nsr) of the Wiener filter."""
+    kernel = stroke_kernel(length_q / 4.0, float(np.radians(angle_deg)), radius)
+    n = kernel.shape[0]
+    kp = np.zeros((height, width), np.float32)
+    kp[:n, :n] = kernel
+    kp = np.roll(kp, (-(n // 2), -(n // 2)), (0, 1))
+    K = cv2.dft(kp)
+    inv = _real_slots(height, width) / (cv2.mulSpectrums(K, K, 0, conjB=True) + nsr)
+    K.flags.writeable = False
+    inv.flags.writeable = False
+    return K, inv
+
+
+class WienerRegion:
+    """One image region deconvolved under several stroke hypotheses: the region's spectrum is
+    computed once, each stroke's filter is cached by (grid, stroke), so a hypothesis costs one
+    inverse DFT. Same output as `wiener_deconvolve` with `stroke_kernel(length, angle,
+    radius)`."""
+
+    def __init__(self, gray: NDArray[np.uint8], radius: int) -> None:
+        self.h, self.w = gray.shape
+        self.pad = 2 * radius + 1
+        self.radius = radius
+        img = cv2.copyMakeBorder(gray, *(4 * [self.pad]), cv2.BORDER_REFLECT)
+        H, W = cv2.getOptimalDFTSize(img.shape[0]), cv2.getOptimalDFTSize(img.shape[1])
+        img = cv2.copyMakeBorder(img, 0, H - img.shape[0], 0, W - img.shape[1], cv2.BORDER_REFLECT)
+        self.shape = (H, W)
+        self.spectrum = cv2.dft(img.astype(np.float32))
+
+    def deconvolve(self, length_px: float, angle_deg: float, nsr: float) -> NDArray[np.uint8]:
+        K, inv = _stroke_spectrum(
+            *self.shape, round(length_px * 4), round(angle_deg) % 180, self.radius, nsr
+        )
+        spectrum = cv2.mulSpectrums(cv2.mulSpectrums(self.spectrum, K, 0, conjB=True), inv, 0)
+        out = cv2.idft(spectrum, flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+        p = self.pad
+        return np.clip(out[p : p + self.h, p : p + self.w] + 0.5, 0, 255).astype(np.uint8)

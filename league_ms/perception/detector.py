@@ -21,7 +21,14 @@ from numpy.typing import NDArray
 from league_ms.perception.apriltag_lib import AprilTagLibrary
 from league_ms.perception.camera import CameraModel
 from league_ms.perception.corners import refine_tag_corners
-from league_ms.perception.deblur import MotionBlur, estimate_motion_blur, wiener_deconvolve
+from league_ms.perception.deblur import (
+    MotionBlur,
+    WienerRegion,
+    contrast_peaks,
+    estimate_motion_blur,
+    gradient_isotropy,
+    wiener_deconvolve,
+)
 from league_ms.perception.errors import ImageError
 from league_ms.perception.geometry import F64, rotation_angle_deg, transform_from_rvec_tvec
 from league_ms.perception.tags import (
@@ -139,6 +146,37 @@ class DetectorConfig:
     would measure < `deblur_min_px` and the fit (~1-2 ms) is skipped. On the hard bench's
     1280x720 frames with a missing object, 3/4 of the sharp ones (clean, noise) stay below 1.0
     and every frame the retry gained an object measured >= 1.36. 0 fits on every frame."""
+    deblur_small_max_px: float = 0.0
+    """When no reference tag has enough pixels for the stroke search up to `deblur_max_px`
+    (its footprint must fit inside tag and ring: 16-17 px tags with an 11x11 one), search
+    strokes up to this long instead (a smaller footprint); 0: no second search."""
+    deblur_blind: bool = False
+    """When no accepted tag can measure the blur (`deblur_ref_min_side_px`), look for tags
+    blindly: deconvolve the `deblur_blind_regions` regions of highest local contrast under a few
+    stroke hypotheses (`deblur_blind_min_px`..`deblur_blind_max_px` x every
+    `deblur_blind_angle_step_deg`, stopping at the first that decodes a configured tag), then
+    measure the stroke on the tags decoded there, on the original pixels, and retry as
+    `deblur` does with the measured stroke. Only the measured stroke's pass gives poses."""
+    deblur_blind_regions: int = 2
+    """How many high-contrast regions the blind search deconvolves."""
+    deblur_blind_region_frac: float = 0.125
+    """Edge of each blind-search region, as a fraction of the image width (160 px at 1280)."""
+    deblur_blind_min_px: float = 4.0
+    """Shortest stroke hypothesis of the blind search, px."""
+    deblur_blind_max_px: float = 5.5
+    """Longest stroke hypothesis of the blind search, px."""
+    deblur_blind_length_step_px: float = 1.5
+    """Step between the blind search's stroke lengths, px."""
+    deblur_blind_angle_step_deg: float = 30.0
+    """Step between the blind search's stroke directions (decoding tolerates ~15 deg; the
+    measured stroke, not the hypothesis, undoes the blur for the poses)."""
+    deblur_blind_tries: int = 2
+    """Hypotheses of the blind search detected in, per region: those whose deconvolution has the
+    most isotropic gradients (`gradient_isotropy`; the right stroke gives back the tag's sharp
+    edges in both directions, a wrong one leaves or adds a smear)."""
+    deblur_blind_max_isotropy: float = 0.65
+    """Skip the blind search when the strongest region's gradients are this isotropic or more
+    (`gradient_isotropy`: sharp frames read ~0.84, 5 px of motion blur ~0.44)."""
 
     def __post_init__(self) -> None:
         if self.family != FAMILY:
@@ -189,6 +227,37 @@ class DetectorConfig:
                 "DetectorConfig: need 1 < deblur_min_px <= deblur_max_px <= 20, got "
                 f"{self.deblur_min_px} and {self.deblur_max_px}"
             )
+        if self.deblur_blind_tries < 1:
+            raise ValueError(
+                f"DetectorConfig.deblur_blind_tries must be >= 1, got {self.deblur_blind_tries}"
+            )
+        if self.deblur_blind_regions < 1:
+            raise ValueError(
+                f"DetectorConfig.deblur_blind_regions must be >= 1, got {self.deblur_blind_regions}"
+            )
+        for name in ("deblur_blind_region_frac", "deblur_blind_length_step_px"):
+            if not getattr(self, name) > 0:
+                raise ValueError(
+                    f"DetectorConfig.{name} must be positive, got {getattr(self, name)}"
+                )
+        if not 0 < self.deblur_blind_angle_step_deg <= 90:
+            raise ValueError(
+                "DetectorConfig.deblur_blind_angle_step_deg must be in (0, 90], got "
+                f"{self.deblur_blind_angle_step_deg}"
+            )
+        if not 1.0 < self.deblur_blind_min_px <= self.deblur_blind_max_px <= self.deblur_max_px:
+            raise ValueError(
+                "DetectorConfig: need 1 < deblur_blind_min_px <= deblur_blind_max_px <= "
+                f"deblur_max_px, got {self.deblur_blind_min_px}, {self.deblur_blind_max_px} and "
+                f"{self.deblur_max_px}"
+            )
+        if self.deblur_small_max_px != 0 and self.deblur_small_max_px <= 1.0:
+            raise ValueError(
+                "DetectorConfig.deblur_small_max_px must be 0 or > 1, got "
+                f"{self.deblur_small_max_px}"
+            )
+        if self.deblur_blind and not self.deblur:
+            raise ValueError("DetectorConfig.deblur_blind needs deblur")
         if self.deblur and not self.refine_corners:
             raise ValueError("DetectorConfig.deblur needs refine_corners (its blur gates)")
 
@@ -396,26 +465,162 @@ class TagDetector:
         are kept as the first pass saw them, without the corner refinement and pose again."""
         c = self.config
         gray = first.gray
-        if not c.deblur or gray is None or not first.decoded:
+        if not c.deblur or gray is None:
             return None
         refs = [
             d
             for d in first.detections
             if d.image_corners is not None and d.side_px >= c.deblur_ref_min_side_px
         ]
-        if not refs or max(d.blur_px for d in refs) < c.deblur_min_edge_blur_px:
+        if not refs:
+            return self._detect_blind(first, tag_ids) if c.deblur_blind else None
+        if max(d.blur_px for d in refs) < c.deblur_min_edge_blur_px:
             return None
-        blur = estimate_motion_blur(
-            gray, [(d.tag_id, d.image_corners) for d in refs], c.tag_source, c.deblur_max_px
-        )
+        blur = self._measure_blur(gray, [(d.tag_id, d.image_corners) for d in refs])
         if blur is None or blur.length_px < c.deblur_min_px:
             return None
+        return self._retry(first, blur, first.decoded, tag_ids)
+
+    def _measure_blur(
+        self, gray: NDArray[np.uint8], refs: list[tuple[int, F64]]
+    ) -> MotionBlur | None:
+        """The stroke fitted on `refs` ((id, corners)); strokes up to `deblur_small_max_px`
+        when no tag has the pixels for the full search."""
+        c = self.config
+        blur = estimate_motion_blur(gray, refs, c.tag_source, c.deblur_max_px)
+        if blur is None and c.deblur_small_max_px > 0:
+            blur = estimate_motion_blur(gray, refs, c.tag_source, c.deblur_small_max_px)
+        return blur
+
+    def _detect_blind(
+        self, first: FrameDetections, tag_ids: Collection[int] | None
+    ) -> FrameDetections | None:
+        """`deblur_blind`: no accepted tag measures the blur. Deconvolve the regions of highest
+        local contrast under stroke hypotheses until a configured tag of at least
+        `deblur_ref_min_side_px` decodes there (decode gates only), measure the stroke on those
+        tags in the original pixels and retry with it (`_retry`) around them and in the other
+        regions; None when the frame looks sharp, nothing decodes or the stroke is short."""
+        c = self.config
+        gray = first.gray
+        assert gray is not None
+        h, w = gray.shape
+        half = 0.5 * c.deblur_blind_region_frac * w
+        rois = [
+            (
+                int(max(x - half, 0)),
+                int(max(y - half, 0)),
+                int(min(x + half, w)),
+                int(min(y + half, h)),
+            )
+            for x, y in contrast_peaks(gray, c.deblur_blind_regions, 2.0 * half)
+        ]
+        if not rois:
+            return None
+        x0, y0, x1, y1 = rois[0]
+        if gradient_isotropy(gray[y0:y1, x0:x1]) > c.deblur_blind_max_isotropy:
+            return None
+        radius = int(np.ceil(c.deblur_max_px / 2.0)) + 1
+        n_len = (
+            int(
+                np.floor(
+                    (c.deblur_blind_max_px - c.deblur_blind_min_px) / c.deblur_blind_length_step_px
+                    + 1e-9
+                )
+            )
+            + 1
+        )
+        lengths = c.deblur_blind_min_px + c.deblur_blind_length_step_px * np.arange(n_len)
+        angles = np.arange(0.0, 180.0 - 1e-9, c.deblur_blind_angle_step_deg)
+        refs: dict[int, F64] = {}
+        for x0, y0, x1, y1 in rois:
+            region = WienerRegion(gray[y0:y1, x0:x1], radius)
+            # the right stroke gives back the sharp tag's edges in both directions: rank the
+            # hypotheses by the deconvolved region's gradient isotropy, detect on the best few
+            tried = [
+                region.deconvolve(float(L), float(a), c.deblur_nsr) for L in lengths for a in angles
+            ]
+            scores = [gradient_isotropy(t) for t in tried]
+            for i in np.argsort(scores)[::-1][: c.deblur_blind_tries]:
+                if self._decode_refs(tried[int(i)], (x0, y0), gray, refs):
+                    break
+            if refs:
+                break
+        if not refs:
+            return None
+        blur = self._measure_blur(gray, list(refs.items()))
+        if blur is None or blur.length_px < c.deblur_min_px:
+            return None
+        quads = tuple(refs.values())
+        regions = _regions(quads, c.deblur_roi_sides, gray.shape)
+        for b in rois:
+            cx, cy = (b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0
+            if not any(r[0] <= cx <= r[2] and r[1] <= cy <= r[3] for r in regions):
+                regions.append(b)
+        return self._retry(first, blur, quads, tag_ids, regions)
+
+    def _decode_refs(
+        self,
+        roi: NDArray[np.uint8],
+        origin: tuple[int, int],
+        gray: NDArray[np.uint8],
+        refs: dict[int, F64],
+    ) -> bool:
+        """Detect in a deconvolved `roi` (top-left `origin` in `gray`); adds to `refs` the
+        corners of every configured tag that passes the decode gates and spans at least
+        `deblur_ref_min_side_px` (refined on the deconvolved pixels where the edges allow);
+        whether any configured tag decoded."""
+        c = self.config
+        noise = estimate_noise(roi, 2) if c.noise_white_black_factor > 0 else 0.0
+        self._detector.set_min_white_black_diff(
+            max(c.min_white_black_diff, round(c.noise_white_black_factor * noise))
+        )
+        raw = self._detector.detect(roi)
+        counts = Counter(int(r.tag_id) for r in raw)
+        x0, y0 = origin
+        sharp: NDArray[np.uint8] | None = None
+        decoded = False
+        for r in raw:
+            tid = int(r.tag_id)
+            if self._decode_gates(r, tid, counts[tid]) is not None:
+                continue
+            decoded = True
+            r.corners = np.asarray(r.corners, dtype=np.float64) + np.array([x0, y0])
+            if sharp is None:
+                sharp = gray.copy()
+                sharp[y0 : y0 + roi.shape[0], x0 : x0 + roi.shape[1]] = roi
+            outcome = self._process(r, tid, counts[tid], sharp)
+            if isinstance(outcome, TagDetection) and outcome.image_corners is not None:
+                corners = outcome.image_corners
+            else:
+                official = r.corners[list(APRILTAG_TO_TLTRBRBL)]
+                corners = official[self._roll] + c.corner_offset_px
+            side = float(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1).min())
+            if side >= c.deblur_ref_min_side_px and tid not in refs:
+                refs[tid] = corners
+        return decoded
+
+    def _retry(
+        self,
+        first: FrameDetections,
+        blur: MotionBlur,
+        quads: tuple[F64, ...],
+        tag_ids: Collection[int] | None,
+        regions: list[tuple[int, int, int, int]] | None = None,
+    ) -> FrameDetections:
+        """`first` with `blur` undone in the regions around `quads` (raw libapriltag corners or
+        tag corners) and the tags of `tag_ids` accepted there in place of their first-pass
+        detections."""
+        c = self.config
+        gray = first.gray
+        assert gray is not None
         wanted = None if tag_ids is None else frozenset(tag_ids)
         radius = int(np.ceil(c.deblur_max_px / 2.0)) + 1
         kernel = blur.kernel(radius)
         sharp = gray.copy()
         found: dict[int, TagDetection] = {}
-        for x0, y0, x1, y1 in _regions(first.decoded, c.deblur_roi_sides, gray.shape):
+        if regions is None:
+            regions = _regions(quads, c.deblur_roi_sides, gray.shape)
+        for x0, y0, x1, y1 in regions:
             roi = wiener_deconvolve(gray[y0:y1, x0:x1], kernel, c.deblur_nsr)
             sharp[y0:y1, x0:x1] = roi
             # deconvolution amplifies the sensor noise: keep libapriltag's quad search as fast
