@@ -19,8 +19,8 @@ curriculum:
   episodes_per_round: 4
   train_steps: 4000
   max_rounds: 200
-  budget_steps: 400000
-  converge_rounds: 1
+  budget_steps: 80000
+  converge_rounds: 2
   pool_size: 2000
   pool_sampling: uniform
   workers: 2
@@ -29,6 +29,8 @@ curriculum:
   scripted: []
   frozen: []
   full_state: false
+  reuse_skill_envs: auto
+  rehearse_loaded: true
 sac:
   hidden:
   - 256
@@ -49,11 +51,12 @@ sac:
   learning_starts: 1000
   train_freq: 1
   updates_per_step: 0.5
+  max_updates_per_step: 0
   seed: 0
 eval:
   episodes: 8
   seed: 10000
   every_rounds: 2
   goals: []
-init_skills: null
+init_skills: skills/stow_hammer
 runs_dir: runs
