@@ -9,7 +9,7 @@ import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -149,6 +149,9 @@ class EvalCLIConfig:
     out: str | None = None
     """write the results table (Markdown) here"""
     scripted_fallback: bool = False
+    approach: Literal["motion", "scripted", "none"] | None = None
+    """transition primitives: motion (OMPL), scripted or none (default: as the skills were
+    trained, from the config.yaml beside them, else the task config's)"""
 
 
 def _task_goals(task_id: str) -> tuple[str, ...]:
@@ -190,15 +193,19 @@ def _check_run_args(
         )
 
 
-def _exec_config(task_id: str, horizon: int | None, skills: str = "scripted"):
+def _exec_config(
+    task_id: str, horizon: int | None, skills: str = "scripted", approach: str | None = None
+):
     """How to execute `skills`: as the run that trained them did (its config.yaml beside the
-    library or the run's skills/ folder), else as the task's shipped config says."""
+    library or the run's skills/ folder), else as the task's shipped config says; `horizon` and
+    `approach` override it."""
     trained = Path(skills) / "config.yaml"
     if skills != "scripted" and trained.is_file():
         league = load_config(trained, LeagueConfig)
     else:
         league = load_league_config(task_id, None)
-    return league.execution if horizon is None else replace(league.execution, horizon=horizon)
+    execution = league.execution if horizon is None else replace(league.execution, horizon=horizon)
+    return execution if approach is None else replace(execution, approach=approach)
 
 
 def eval_main(cfg: EvalCLIConfig) -> int:
@@ -208,7 +215,7 @@ def eval_main(cfg: EvalCLIConfig) -> int:
 
     task_id = resolve_task(cfg.task)
     _check_run_args("eval", task_id, cfg.goal, cfg.episodes, cfg.seed, cfg.horizon, cfg.skills)
-    exec_cfg = _exec_config(task_id, cfg.horizon, cfg.skills)
+    exec_cfg = _exec_config(task_id, cfg.horizon, cfg.skills, cfg.approach)
     kwargs: dict[str, Any] = {}
     if cfg.video:
         kwargs = {"render_mode": "rgb_array", "render_backend": "cpu"}
