@@ -18,7 +18,8 @@ projected edge is >= `eligible_px`), pose error percentiles of every accepted pe
 (single-tag ones included), estimates beyond the 5 mm / 2 deg bound, wrong poses (beyond the
 temporal filter's outlier gates, 1 cm / 5 deg, or an estimate of a cube that is not in the
 scene) and the time of `observe` per frame (wall and process CPU time, one detector thread,
-OpenCV limited to one thread); then which of issue 20's targets a condition misses.
+OpenCV limited to one thread; CPU time median and p90 per camera); then which of issue 20's
+targets a condition misses.
 
 `--suite distance` (`league_ms.bench.perception_distance`) is the older, easier benchmark: one
 5 cm cube with 4 cm tags at 45 degrees elevation, pose error and time by distance and quad
@@ -250,6 +251,7 @@ def summarise(records: Sequence[dict], key: str | None = None) -> list[dict]:
         for cam in ("1280x720", "1920x1080"):
             row[f"ms_{cam}"] = statistics.median(ms[cam]) if ms.get(cam) else None
             row[f"cpu_{cam}"] = statistics.median(cpu[cam]) if cpu.get(cam) else None
+            row[f"cpu_p90_{cam}"] = _percentile(cpu.get(cam, []), 90)
         rows.append(row)
     return rows
 
@@ -273,8 +275,10 @@ CONDITION_COLUMNS = {
     "wrong": "wrong",
     "ms_1280x720": "ms 720p",
     "cpu_1280x720": "cpu ms 720p",
+    "cpu_p90_1280x720": "p90",
     "ms_1920x1080": "ms 1080p",
     "cpu_1920x1080": "cpu ms 1080p",
+    "cpu_p90_1920x1080": "p90",
 }
 GROUP_COLUMNS = {
     "group": "group",

@@ -161,6 +161,9 @@ class DetectorConfig:
     """How many high-contrast regions the blind search deconvolves."""
     deblur_blind_region_frac: float = 0.125
     """Edge of each blind-search region, as a fraction of the image width (160 px at 1280)."""
+    deblur_blind_rank_frac: float = 0.075
+    """Edge of the middle of each region whose deconvolutions rank the hypotheses, as a
+    fraction of the image width (96 px at 1280: the tag at the contrast peak and its ring)."""
     deblur_blind_min_px: float = 4.0
     """Shortest stroke hypothesis of the blind search, px."""
     deblur_blind_max_px: float = 5.5
@@ -235,7 +238,11 @@ class DetectorConfig:
             raise ValueError(
                 f"DetectorConfig.deblur_blind_regions must be >= 1, got {self.deblur_blind_regions}"
             )
-        for name in ("deblur_blind_region_frac", "deblur_blind_length_step_px"):
+        for name in (
+            "deblur_blind_region_frac",
+            "deblur_blind_rank_frac",
+            "deblur_blind_length_step_px",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(
                     f"DetectorConfig.{name} must be positive, got {getattr(self, name)}"
@@ -458,8 +465,9 @@ class TagDetector:
         self, first: FrameDetections, tag_ids: Collection[int] | None = None
     ) -> FrameDetections | None:
         """A second pass over `first`'s image with its motion blur undone around the decoded
-        tags; None when `deblur` is off, no tag can measure the blur, the reference tags' edges
-        look sharp (`deblur_min_edge_blur_px`) or the blur is below `deblur_min_px`. Tags of
+        tags; None when `deblur` is off, no tag can measure the blur (with `deblur_blind`: nor
+        the blind search, `_detect_blind`, finds one), the reference tags' edges look sharp
+        (`deblur_min_edge_blur_px`) or the blur is below `deblur_min_px`. Tags of
         `tag_ids` (default: all; `Perceiver.observe` passes those of the missing objects)
         accepted in the deconvolved regions replace their first-pass detections; the others
         are kept as the first pass saw them, without the corner refinement and pose again."""
@@ -520,28 +528,22 @@ class TagDetector:
         if gradient_isotropy(gray[y0:y1, x0:x1]) > c.deblur_blind_max_isotropy:
             return None
         radius = int(np.ceil(c.deblur_max_px / 2.0)) + 1
-        n_len = (
-            int(
-                np.floor(
-                    (c.deblur_blind_max_px - c.deblur_blind_min_px) / c.deblur_blind_length_step_px
-                    + 1e-9
-                )
-            )
-            + 1
-        )
-        lengths = c.deblur_blind_min_px + c.deblur_blind_length_step_px * np.arange(n_len)
+        step = c.deblur_blind_length_step_px
+        lengths = np.arange(c.deblur_blind_min_px, c.deblur_blind_max_px + 1e-6, step)
         angles = np.arange(0.0, 180.0 - 1e-9, c.deblur_blind_angle_step_deg)
         refs: dict[int, F64] = {}
         for x0, y0, x1, y1 in rois:
-            region = WienerRegion(gray[y0:y1, x0:x1], radius)
             # the right stroke gives back the sharp tag's edges in both directions: rank the
-            # hypotheses by the deconvolved region's gradient isotropy, detect on the best few
-            tried = [
-                region.deconvolve(float(L), float(a), c.deblur_nsr) for L in lengths for a in angles
-            ]
-            scores = [gradient_isotropy(t) for t in tried]
+            # hypotheses by the gradient isotropy of the deconvolved middle of the region (the
+            # contrast peak: the tag), detect in the whole region under the best few
+            cx, cy, r = (x0 + x1) // 2, (y0 + y1) // 2, int(0.5 * c.deblur_blind_rank_frac * w)
+            middle = WienerRegion(gray[max(cy - r, 0) : cy + r, max(cx - r, 0) : cx + r], radius)
+            hyps = [(float(L), float(a)) for L in lengths for a in angles]
+            scores = [gradient_isotropy(middle.deconvolve(L, a, c.deblur_nsr)) for L, a in hyps]
+            region = WienerRegion(gray[y0:y1, x0:x1], radius)
             for i in np.argsort(scores)[::-1][: c.deblur_blind_tries]:
-                if self._decode_refs(tried[int(i)], (x0, y0), gray, refs):
+                roi = region.deconvolve(*hyps[int(i)], c.deblur_nsr)
+                if self._decode_refs(roi, (x0, y0), gray, refs):
                     break
             if refs:
                 break

@@ -108,6 +108,16 @@ def test_summary_counts_found_bound_and_wrong():
     assert row["ms_1280x720"] == 12.0 and row["cpu_1280x720"] == 10.0
 
 
+def test_summary_reports_the_cpu_p90_per_camera():
+    frames = [
+        {"condition": "blur", "camera": "1280x720", "ms": 1.0, "cpu_ms": float(ms)}
+        for ms in range(1, 11)
+    ]
+    (row,) = summarise([*frames, _rec(True, condition="blur")], "condition")
+    assert row["cpu_1280x720"] == 5.5 and row["cpu_p90_1280x720"] == pytest.approx(9.1)
+    assert row["cpu_p90_1920x1080"] is None
+
+
 def test_a_tiny_rendered_bench_end_to_end(tmp_path):
     cfg = BenchPerceptionConfig(
         cameras=((640, 360, 58.0),),

@@ -185,3 +185,145 @@ def test_sharp_frames_skip_the_stroke_fit(monkeypatch) -> None:
     # with the pre-check off the fit runs, and measures no motion worth undoing either
     det = _detector(camera, deblur_min_edge_blur_px=0.0)
     assert det.detect_deblurred(det.detect(image)) is None and calls == [1]
+
+
+def test_wiener_region_deconvolves_as_wiener_deconvolve_does() -> None:
+    from league_ms.perception.deblur import WienerRegion
+
+    rng = np.random.default_rng(2)
+    gray = cv2.GaussianBlur(rng.integers(0, 256, (61, 90)).astype(np.uint8), (5, 5), 1.5)
+    region = WienerRegion(gray, 5)
+    for length, angle in [(4.0, 30.0), (5.5, 150.0), (4.0, 30.0)]:
+        out = region.deconvolve(length, angle, 0.01)
+        ref = wiener_deconvolve(gray, stroke_kernel(length, np.radians(angle), 5), 0.01)
+        np.testing.assert_array_equal(out, ref)
+
+
+def test_gradient_isotropy_falls_with_motion_blur_and_picks_the_right_stroke() -> None:
+    from league_ms.perception.deblur import WienerRegion, gradient_isotropy
+
+    img, _ = _scene()
+    crop = (slice(PAD - 8, -PAD + 8), slice(PAD - 8, -PAD + 8))
+    sharp = gradient_isotropy(_blur(img, 0.0, 0.0)[crop])
+    blurred = _blur(img, 5.0, 30.0)
+    assert gradient_isotropy(blurred[crop]) < sharp - 0.2
+    # deconvolving with the true stroke gives back the most isotropic edges of every hypothesis
+    # (its mirror image about the axes, 150 deg, smears them again)
+    region = WienerRegion(blurred, 5)
+    scores = {
+        a: gradient_isotropy(region.deconvolve(5.0, a, 0.01)[crop]) for a in range(0, 180, 30)
+    }
+    assert max(scores, key=scores.get) == 30
+    assert scores[30] > scores[150] + 0.1
+
+
+def test_contrast_peaks_find_the_tag_first() -> None:
+    from league_ms.perception.deblur import contrast_peaks
+
+    tag = official_tag_bitmap(3, 3)
+    canvas = np.full((240, 320), 128, np.uint8)
+    canvas[150:180, 40:70] = tag
+    canvas[20:60, 200:280] = 170  # a weaker edge elsewhere
+    peaks = contrast_peaks(canvas, 2, 60.0)
+    assert len(peaks) == 2
+    (x, y), (x2, y2) = peaks
+    assert 30 <= x <= 80 and 140 <= y <= 190
+    assert np.hypot(x2 - x, y2 - y) >= 60.0
+    assert contrast_peaks(np.full((64, 64), 90, np.uint8), 2, 16.0) == []
+
+
+def _small_tag(blur_px: float, angle_deg: float, distance: float):
+    """One 3 cm tag 16-19 px across (640x480, 50 deg), blurred by a straight stroke."""
+    from league_ms.perception import CameraModel
+    from league_ms.perception.geometry import make_transform, rot_x, rot_z
+    from tests.perception.synth import warp_tags
+
+    camera = CameraModel.from_fov(640, 480, 50.0)
+    T = make_transform(rot_x(np.pi + 0.25) @ rot_z(0.3), [0.01, 0.0, distance])
+    gray = cv2.cvtColor(warp_tags(camera, [(1, 0.03, T)]), cv2.COLOR_RGB2GRAY)
+    if blur_px:
+        k = stroke_kernel(blur_px, np.radians(angle_deg), 4)
+        gray = cv2.filter2D(gray.astype(np.float32), -1, k, borderType=cv2.BORDER_REPLICATE)
+    noisy = gray + np.random.default_rng(0).normal(0.0, 2.0, gray.shape)
+    return camera, T, np.clip(noisy + 0.5, 0, 255).astype(np.uint8)
+
+
+def _blind_detector(camera, **kwargs):
+    from league_ms.perception import TagDetector
+
+    settings = dict(deblur=True, deblur_max_px=7.0, deblur_ref_min_side_px=16.0, quad_decimate=1.0)
+    cfg = DetectorConfig(**(settings | dict(deblur_small_max_px=6.0) | kwargs))
+    return TagDetector(camera, {1: 0.03}, cfg)
+
+
+@pytest.mark.parametrize(("angle", "distance"), [(100.0, 0.8), (150.0, 0.9)])
+def test_blind_retry_finds_a_tag_nothing_decoded(angle: float, distance: float) -> None:
+    camera, T, image = _small_tag(5.0, angle, distance)
+    first = _blind_detector(camera).detect(image)
+    assert first.detections == () and first.decoded == ()
+    assert _blind_detector(camera).detect_deblurred(first) is None  # nothing to measure on
+    again = _blind_detector(camera, deblur_blind=True).detect_deblurred(first)
+    assert again is not None and again.motion_blur is not None
+    # the pose comes from the stroke measured on the decoded tag, not from the hypothesis
+    assert again.motion_blur.length_px == pytest.approx(5.0, abs=0.5)
+    err = abs((np.degrees(again.motion_blur.angle_rad) - angle + 90.0) % 180.0 - 90.0)
+    assert err <= 4.0
+    (tag,) = again.detections
+    assert tag.tag_id == 1 and tag.deblurred and tag.side_px >= 16.0
+    assert np.linalg.norm(tag.T_cam_tag[:3, 3] - T[:3, 3]) < 0.005
+
+
+def test_blind_retry_leaves_sharp_frames_alone(monkeypatch) -> None:
+    import league_ms.perception.detector as detector_module
+
+    built = []
+    region = detector_module.WienerRegion
+
+    def counted(*args, **kwargs):
+        built.append(1)
+        return region(*args, **kwargs)
+
+    monkeypatch.setattr(detector_module, "WienerRegion", counted)
+    # a sharp 12 px tag decodes but is too small to measure a stroke on: the blind search
+    # would run, and the gradients' isotropy says there is no motion blur to look through
+    camera, _, image = _small_tag(0.0, 0.0, 1.25)
+    det = _blind_detector(camera, deblur_blind=True)
+    first = det.detect(image)
+    assert [d.tag_id for d in first.detections] == [1] and first.detections[0].side_px < 16.0
+    assert det.detect_deblurred(first) is None and built == []
+    # the same frame blurred passes the check (and is searched)
+    _, _, blurred = _small_tag(5.0, 100.0, 0.8)
+    det.detect_deblurred(det.detect(blurred))
+    assert built
+
+
+def test_small_tags_measure_the_stroke_with_a_smaller_footprint() -> None:
+    camera, _, image = _small_tag(5.0, 30.0, 0.9)
+    det = _blind_detector(camera, deblur_min_edge_blur_px=0.0)
+    first = det.detect(image)
+    (tag,) = first.detections
+    assert 16.0 <= tag.side_px < 17.0
+    again = det.detect_deblurred(first)
+    assert again is not None and again.motion_blur is not None
+    assert again.motion_blur.length_px == pytest.approx(5.0, abs=0.5)
+    # without the second search the 11x11 footprint does not fit inside the tag and its ring
+    no_fallback = _blind_detector(camera, deblur_min_edge_blur_px=0.0, deblur_small_max_px=0.0)
+    assert no_fallback.detect_deblurred(first) is None
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"deblur_blind": True, "deblur": False},
+        {"deblur_blind_regions": 0},
+        {"deblur_blind_tries": 0},
+        {"deblur_blind_region_frac": 0.0},
+        {"deblur_blind_min_px": 6.0, "deblur_blind_max_px": 5.0},
+        {"deblur_blind_max_px": 12.0},
+        {"deblur_blind_angle_step_deg": 0.0},
+        {"deblur_small_max_px": 0.5},
+    ],
+)
+def test_blind_deblur_settings_are_validated(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match="deblur"):
+        DetectorConfig(**kwargs)
