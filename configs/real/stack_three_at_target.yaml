@@ -55,19 +55,23 @@ detector:
   # Motion-blur retry (league_ms.perception.deblur): measure the frame's blur stroke on its
   # decoded tags, Wiener-deconvolve around them and detect again where an object is missing.
   # On the hard bench it finds 71 -> 84 % of the 5 px blurred object-frames with no pose beyond
-  # the bound, at 10.8-14.4 ms CPU per 1280x720 frame on one thread (docs/benchmarks.md).
+  # the bound, at 10.8-14.4 ms CPU per 1280x720 frame on one thread; with the blind retry below,
+  # 93 % (seed 0 and held out), +1.4-1.8 ms at 5 px (docs/benchmarks.md).
   deblur: true
   deblur_max_px: 7.0          # 11x11 kernels: 20 px tags still have enough pixels to fit one
   deblur_ref_min_side_px: 16.0  # the ~20 px tags of far views measure the stroke to ~5 deg
   deblur_roi_sides: 2.0       # around each decoded tag: its cube and the one stacked on it
   deblur_min_edge_blur_px: 1.0  # no fit when every reference tag's edges look sharp
   deblur_small_max_px: 6.0    # 16-17 px tags: a 9x9 footprint when the 11x11 one does not fit
-  # Blind retry: no accepted tag of >= 16 px to measure the blur on. Deconvolve the 2 regions of
-  # highest local contrast under stroke hypotheses (4 and 5.5 px x 6 directions) until a tag
-  # decodes, measure the stroke on it, then retry as above with the measured stroke.
+  # Blind retry: no accepted tag of >= 16 px to measure the blur on. Deconvolve the region of
+  # highest local contrast under stroke hypotheses (4 and 5.5 px x 6 directions, the 2 whose
+  # result has the most isotropic gradients), measure the stroke on a tag decoded there, then
+  # retry as above with the measured stroke (only that pass gives poses).
   deblur_blind: true
   deblur_blind_regions: 1
-  deblur_blind_region_frac: 0.125
+  deblur_blind_region_frac: 0.125  # 160 px at 1280
+  deblur_blind_rank_frac: 0.075   # its middle ranks the hypotheses
+  deblur_blind_tries: 2
   deblur_blind_min_px: 4.0
   deblur_blind_max_px: 5.5
   deblur_blind_length_step_px: 1.5

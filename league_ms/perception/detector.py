@@ -152,12 +152,13 @@ class DetectorConfig:
     strokes up to this long instead (a smaller footprint); 0: no second search."""
     deblur_blind: bool = False
     """When no accepted tag can measure the blur (`deblur_ref_min_side_px`), look for tags
-    blindly: deconvolve the `deblur_blind_regions` regions of highest local contrast under a few
-    stroke hypotheses (`deblur_blind_min_px`..`deblur_blind_max_px` x every
-    `deblur_blind_angle_step_deg`, stopping at the first that decodes a configured tag), then
-    measure the stroke on the tags decoded there, on the original pixels, and retry as
-    `deblur` does with the measured stroke. Only the measured stroke's pass gives poses."""
-    deblur_blind_regions: int = 2
+    blindly (`TagDetector._detect_blind`): deconvolve the `deblur_blind_regions` regions of
+    highest local contrast under stroke hypotheses (`deblur_blind_min_px`..`deblur_blind_max_px`
+    x every `deblur_blind_angle_step_deg`), detect under the `deblur_blind_tries` whose result
+    has the most isotropic gradients, measure the stroke on the tags decoded there, in the
+    original pixels, and retry as `deblur` does with the measured stroke. Only the measured
+    stroke's pass gives poses. On the hard bench: 5 px blur 83.7 -> 92.9 % found."""
+    deblur_blind_regions: int = 1
     """How many high-contrast regions the blind search deconvolves."""
     deblur_blind_region_frac: float = 0.125
     """Edge of each blind-search region, as a fraction of the image width (160 px at 1280)."""
@@ -503,11 +504,13 @@ class TagDetector:
     def _detect_blind(
         self, first: FrameDetections, tag_ids: Collection[int] | None
     ) -> FrameDetections | None:
-        """`deblur_blind`: no accepted tag measures the blur. Deconvolve the regions of highest
-        local contrast under stroke hypotheses until a configured tag of at least
-        `deblur_ref_min_side_px` decodes there (decode gates only), measure the stroke on those
-        tags in the original pixels and retry with it (`_retry`) around them and in the other
-        regions; None when the frame looks sharp, nothing decodes or the stroke is short."""
+        """`deblur_blind`: no accepted tag measures the blur. In the regions of highest local
+        contrast (one after the other until a tag decodes), rank stroke hypotheses by the
+        gradient isotropy of the deconvolved region's middle and detect under the best
+        `deblur_blind_tries` (decode gates only); measure the stroke on the decoded tags of at
+        least `deblur_ref_min_side_px` in the original pixels and retry with it (`_retry`)
+        around them and in the searched regions. None when the strongest region looks sharp
+        (`deblur_blind_max_isotropy`), nothing decodes or the measured stroke is short."""
         c = self.config
         gray = first.gray
         assert gray is not None
