@@ -60,7 +60,13 @@ from league_ms.envs.scripted import (
     TopDownPick,
     WaypointController,
 )
-from league_ms.envs.transitions import TransitionGoal, approach_goal, carry_goal, transition
+from league_ms.envs.transitions import (
+    ObjectFrame,
+    TransitionGoal,
+    approach_goal,
+    carry_goal,
+    transition,
+)
 
 PDDL_DIR = Path(__file__).parent / "pddl" / "peg_in_hole"
 
@@ -307,7 +313,21 @@ class PegInHoleEnv(LeagueTaskEnv):
         yaw = nearest_symmetric_yaw(target_yaw, yaw_of(peg[:, 3:]), GRASP_PERIOD_PEG)
         return approach_goal(peg[:, :3], yaw, height, control.GRIPPER_OPEN)
 
-    @transition("Insert", target=1, held=0)
+    def hole_frame(self, feats: dict[str, torch.Tensor], obj: torch.Tensor) -> ObjectFrame:
+        """Insert's object frame (league_ms.envs.extract): every hole is shown as hole1, its
+        mouth moved onto hole1's (both are in the block's -x face, so no turn). Why: the one
+        Insert policy, learned mostly on hole1 (the first insertion of the training goal), put
+        peg1 into hole2, 5 cm to the left, in about half the attempts (test goal 2)."""
+        mouths = torch.stack([feats[o.name][:, :7] for o in self.objects], 1)
+        rows = torch.arange(len(obj), device=obj.device)
+        own, ref = mouths[rows, obj], feats["hole1"][:, :7]
+        return ObjectFrame(
+            pivot=own[:, :2],
+            to=ref[:, :2],
+            turn=wrap_angle(yaw_of(own[:, 3:7]) - yaw_of(ref[:, 3:7])),
+        )
+
+    @transition("Insert", target=1, held=0, frame="hole_frame")
     def transition_insert(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:
         """The pre-insert pose: the held peg ?p on the axis of hole ?h, its end that points
         into the hole leading, `height` out from the hole's mouth (the side-hole reading of the

@@ -523,6 +523,7 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
             pivot=closed_t[rows, k],
             to=closed_t[:, ref],
             turn=wrap_angle(yaw_t[rows, k] - yaw_t[:, ref]),
+            fold_half_turn=True,  # Pull and Push start with an empty gripper
         )
 
     def _handle_goal(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:

@@ -207,7 +207,7 @@ class SkillObservation:
         frame = self.object_frame(op_ids, feats)
         if frame is not None:  # the scene turned by -turn about the pivot, the pivot moved
             f = (-frame.turn, frame.pivot, frame.to)
-            robot = _frame_robot(robot, *f)
+            robot = _frame_robot(robot, *f, fold=frame.fold_half_turn)
             xs = [_frame_pose(x, *f) for x in xs]
         parts = [robot]
         for x in xs:
@@ -237,14 +237,21 @@ def _frame_point(
 
 
 def _frame_robot(
-    robot: torch.Tensor, turn: torch.Tensor, pivot: torch.Tensor, to: torch.Tensor
+    robot: torch.Tensor,
+    turn: torch.Tensor,
+    pivot: torch.Tensor,
+    to: torch.Tensor,
+    fold: bool = False,
 ) -> torch.Tensor:
     """ROBOT_SEGMENTS in the object frame: the TCP position moved with the scene, both rotation
-    columns and the controller's lead (directions) turned."""
+    columns and the controller's lead (directions) turned; `fold`: the gripper's half turn
+    folded (`ObjectFrame.fold_half_turn`)."""
     out = robot.clone()
     out[:, 0:3] = _frame_point(robot[:, 0:3], turn, pivot, to)
     for col in (3, 6, 10):  # rot6d column 0, column 1, target lead
         out[:, col : col + 2] = _turn_xy(robot[:, col : col + 2], turn)
+    if not fold:
+        return out
     # The parallel gripper is the same gripper turned a half turn about its axis, and the
     # primitive picks whichever half turn keeps the wrist near its centre, which differs
     # between a drawer in front and one to the side. Show the one whose x axis points along

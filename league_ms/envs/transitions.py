@@ -78,6 +78,10 @@ class ObjectFrame:
     """[N, 2] where it is shown."""
     turn: torch.Tensor
     """[N] the object's heading minus the heading it is shown with (rad)."""
+    fold_half_turn: bool = False
+    """Show the gripper in whichever of its two half turns about the tool axis points its x
+    axis along the frame's +y: right for an empty parallel gripper (the two look alike), wrong
+    for one holding an object off centre."""
 
 
 @dataclass

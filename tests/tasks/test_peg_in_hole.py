@@ -114,3 +114,31 @@ def test_scripted_plan_every_seed(goal_envs, goal: str, seed: int) -> None:
     e.reset(seed=seed)
     result = run_oracle_plan(e)
     assert bool(result.success.all()) and result.task_progress.item() == 1.0
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
+    """Insert's object frame: the hole slot always shows hole1's mouth, the rest of the scene
+    moved by hole1's mouth minus the bound hole's (no turn: one block face), so Insert into
+    hole2 looks like Insert into hole1 from 5 cm to the right; the action is not turned."""
+    from league_ms.envs.extract import SkillObservation
+
+    u = env.unwrapped
+    env.reset(seed=seed)
+    extract = SkillObservation(u, "Insert")
+    sl = extract.layout.slices()
+    label = {str(op): i for i, op in enumerate(u.ground_operators)}
+    feats = u.object_features()
+    mouth1, mouth2 = feats["hole1"][0, :3], feats["hole2"][0, :3]
+    assert float(torch.linalg.norm(mouth1 - mouth2)) > 0.03
+    into1 = extract(torch.tensor([label["Insert(peg1, hole1)"]]))[0]
+    into2 = extract(torch.tensor([label["Insert(peg1, hole2)"]]))[0]
+    for obs in (into1, into2):
+        assert torch.allclose(obs[sl["?h.pose"]][:3], mouth1, atol=1e-5)
+    shift = (mouth1 - mouth2)[:2]
+    for name in ("robot.tcp_pos", "?p.pose"):
+        assert torch.allclose(into2[sl[name]][:2] - into1[sl[name]][:2], shift, atol=1e-5)
+    assert torch.allclose(into1[sl["?p.rel_tcp"]], into2[sl["?p.rel_tcp"]], atol=1e-5)
+    a = torch.tensor([[0.2, -0.1, 0.05, 0.3, -1.0]])
+    ids = torch.tensor([label["Insert(peg1, hole2)"]])
+    assert torch.allclose(extract.env_action(a, ids), a, atol=1e-6)
