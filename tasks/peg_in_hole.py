@@ -318,9 +318,9 @@ class PegInHoleEnv(LeagueTaskEnv):
         mouth moved onto hole1's (both are in the block's -x face, so no turn). Why: the one
         Insert policy, learned mostly on hole1 (the first insertion of the training goal), put
         peg1 into hole2, 5 cm to the left, in about half the attempts (test goal 2)."""
-        mouths = torch.stack([feats[o.name][:, :7] for o in self.objects], 1)
+        mouths = torch.stack([feats[self.objects[i].name][:, :7] for i in self._hole_cols], 1)
         rows = torch.arange(len(obj), device=obj.device)
-        own, ref = mouths[rows, obj], feats["hole1"][:, :7]
+        own, ref = mouths[rows, self._hole_slot[obj]], mouths[:, 0]  # hole1 first
         return ObjectFrame(
             pivot=own[:, :2],
             to=ref[:, :2],

@@ -455,9 +455,10 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         turn = wrap_angle(wrist_neutral_yaw(tcp_yaw + turn, math.pi, rest) - tcp_yaw)
         return carry_goal(s.tcp, obj, rest, height, turn=turn)
 
-    def _at_bar(self, s: StepState) -> tuple[torch.Tensor, torch.Tensor]:
-        """([N, C] bool: the TCP is at c's handle bar, [N, C, 7] the handle frames: x = pull
-        axis, y = along the bar)."""
+    def _at_bar(self, s: StepState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """([N, C] bool: the TCP is at c's handle bar, [N, C] bool: ...and more than
+        `BAR_INWARD` inward of it, between bar and drawer front, [N, C, 7] the handle frames:
+        x = pull axis, y = along the bar)."""
         handles = s.pose[:, self._c_ids]
         local = to_local(handles, s.tcp[:, None, :3])
         half = self.config.cabinet.handle_length / 2 + AT_BAR_CLEARANCE
@@ -466,21 +467,19 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
             & (local[..., 2].abs() < AT_BAR_RADIUS)
             & (local[..., 1].abs() < half)
         )
-        return at_bar, handles
+        return at_bar, at_bar & (local[..., 0] < -BAR_INWARD), handles
 
     def release_grip(self, s: StepState) -> torch.Tensor:
         """[N] the widest gripper command a primitive opens to before it has risen off the TCP's
         handle bar: `HANDLE_GRIP` at a bar, else fully open (1). Why: the bar stands 3 cm off
         the drawer front, so fingers opened wide there push the drawer in (an open drawer lost
         Open before Pick acted), and fingers still closed on it drag it along as they rise."""
-        at_bar, handles = self._at_bar(s)
+        at_bar, inward, _ = self._at_bar(s)
         grip = torch.where(at_bar.any(dim=-1), HANDLE_GRIP, 1.0)
         # Inward of the bar (between it and the drawer front, where a Push may end), opening
         # moves the outer finger onto the bar's inner face and pushes the drawer out (7 -> 20
         # mm after a learned Push): keep the fingers as they are until the primitive has risen.
-        local_x = to_local(handles, s.tcp[:, None, :3])[..., 0]
-        inward = (at_bar & (local_x < -BAR_INWARD)).any(dim=-1)
-        return torch.where(inward, self.gripper_hold_action(), grip)
+        return torch.where(inward.any(dim=-1), self.gripper_hold_action(), grip)
 
     def closing_nudge(self, s: StepState) -> torch.Tensor:
         """[N, 3] unit direction (base frame) a primitive first pushes along, at bar height,
@@ -488,11 +487,10 @@ class ArticulatedTaskEnv(LeagueTaskEnv):
         Closed or within `NUDGE_BAND` of it; else zero. Why: a Push ends the step Closed first
         holds, at the threshold, and the arm letting go of the bar moved that drawer 2-3 mm
         back out, so the next skill started with Closed lost (a side effect it never caused)."""
-        at_bar, handles = self._at_bar(s)
+        at_bar, inward, handles = self._at_bar(s)
         # not from inward of the bar: the fingers are past it, pushing on the drawer front's
         # top edge, and a nudge there dragged the drawer out (7 -> 27 mm after a learned Push)
-        at_bar = at_bar & (to_local(handles, s.tcp[:, None, :3])[..., 0] >= -BAR_INWARD)
-        near = at_bar & (s.extra["ext"] <= self.config.closed_extension + NUDGE_BAND)
+        near = at_bar & ~inward & (s.extra["ext"] <= self.config.closed_extension + NUDGE_BAND)
         rows = torch.arange(handles.shape[0], device=handles.device)
         k = near.float().argmax(dim=-1)
         inward = -local_x_axis(handles[rows, k, 3:])

@@ -24,7 +24,7 @@ from typing import Any
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.geometry import quat_multiply, yaw_quat
+from league_ms.envs.geometry import quat_multiply, turn_xy, yaw_quat
 from league_ms.envs.symbolic_env import POSE_DIM
 from league_ms.envs.transitions import ObjectFrame
 from league_ms.learning.layout import ObservationLayout
@@ -154,7 +154,7 @@ class SkillObservation:
         if frame is None:
             return action
         out = action.clone()
-        out[:, :2] = _turn_xy(action[:, :2], frame.turn)
+        out[:, :2] = turn_xy(action[:, :2], frame.turn)
         return out
 
     def robot_state(self) -> torch.Tensor:
@@ -220,19 +220,13 @@ class SkillObservation:
         return torch.cat(parts, -1)
 
 
-def _turn_xy(v: torch.Tensor, turn: torch.Tensor) -> torch.Tensor:
-    """[N, 2] vectors turned by `turn` [N] (rad) about +z."""
-    c, s = torch.cos(turn), torch.sin(turn)
-    return torch.stack((c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]), -1)
-
-
 def _frame_point(
     p: torch.Tensor, turn: torch.Tensor, pivot: torch.Tensor, to: torch.Tensor
 ) -> torch.Tensor:
     """[N, 3] points turned by `turn` about the vertical through `pivot` [N, 2] (x, y), the
     pivot then moved to `to` [N, 2]; z unchanged."""
     out = p.clone()
-    out[:, :2] = to + _turn_xy(p[:, :2] - pivot, turn)
+    out[:, :2] = to + turn_xy(p[:, :2] - pivot, turn)
     return out
 
 
@@ -249,7 +243,7 @@ def _frame_robot(
     out = robot.clone()
     out[:, 0:3] = _frame_point(robot[:, 0:3], turn, pivot, to)
     for col in (3, 6, 10):  # rot6d column 0, column 1, target lead
-        out[:, col : col + 2] = _turn_xy(robot[:, col : col + 2], turn)
+        out[:, col : col + 2] = turn_xy(robot[:, col : col + 2], turn)
     if not fold:
         return out
     # The parallel gripper is the same gripper turned a half turn about its axis, and the

@@ -50,6 +50,12 @@ def yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
     return torch.stack((torch.cos(h), zeros, zeros, torch.sin(h)), dim=-1)
 
 
+def turn_xy(v: torch.Tensor, turn: torch.Tensor) -> torch.Tensor:
+    """[N, 2] vectors turned by `turn` [N] (rad) about +z."""
+    c, s = torch.cos(turn), torch.sin(turn)
+    return torch.stack((c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]), -1)
+
+
 def wrap_angle(a: torch.Tensor) -> torch.Tensor:
     """Wrap angles to [-pi, pi)."""
     return torch.remainder(a + torch.pi, 2.0 * torch.pi) - torch.pi

@@ -28,7 +28,7 @@ from typing import Any
 import torch
 
 from league_ms.envs import control
-from league_ms.envs.geometry import wrap_angle, yaw_of
+from league_ms.envs.geometry import turn_xy, wrap_angle, yaw_of
 
 SAFE_HEIGHT = 0.14
 """Default transit height of the scripted primitive (m above the table): clear of every object
@@ -160,11 +160,7 @@ def carry_goal(
         along = torch.tensor([0.0, 0.0, 1.0], device=dev).expand_as(rest)
     goal = rest + height * along
     offset = tcp[:, :3] - held[:, :3]
-    c, s = torch.cos(turn), torch.sin(turn)
-    turned = torch.stack(
-        (c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1], offset[:, 2]),
-        -1,
-    )
+    turned = torch.cat((turn_xy(offset[:, :2], turn), offset[:, 2:3]), -1)
     tcp_yaw = wrap_angle(yaw_of(tcp[:, 3:]) + turn)
     held_yaw = wrap_angle(yaw_of(held[:, 3:]) + turn)
     return TransitionGoal(goal + turned, tcp_yaw, control.GRIPPER_CLOSED, None, goal, held_yaw)

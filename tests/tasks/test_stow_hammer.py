@@ -430,7 +430,7 @@ def test_closing_nudge_points_into_a_just_closed_drawer_only(env) -> None:
 
 
 # ------------------------------------------------------------------------------------------
-# Pull and Push in the drawer's own frame (league_ms.envs.extract, `DRAWER_FRAME`)
+# Pull and Push in the drawer's own frame (league_ms.envs.extract, `drawer_frame`)
 
 
 @pytest.fixture(scope="module")
