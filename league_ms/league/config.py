@@ -6,6 +6,7 @@ differs for its task (a table there merges into these defaults key by key, a lis
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -52,8 +53,13 @@ class CurriculumConfig:
     rehearse_loaded: bool = True
     """Skills loaded from `init_skills` also pool the start states where they *succeeded*, so
     when one fails and is trained, its (empty) replay buffer fills from its usual starts as well
-    as the failure, and it keeps what it could do instead of collapsing onto that one failure
-    (docs/benchmarks.md)."""
+    as the failure, not from that one failure alone (docs/benchmarks.md)."""
+    anchor_loaded: float = 1.0
+    """Skills loaded from `init_skills` train with their policy held near the loaded one: this
+    weight times the squared distance of the two policies' mean actions, added to the actor
+    loss (`SAC.anchor_to_current`; 0: off). Without it a loaded Pick retrained on MakeCoffee's
+    pods fell from 0.67 to 0.00 in two rounds; with 1.0 it rose to 0.88 (docs/benchmarks.md,
+    "Transfer without collapse")."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -66,6 +72,8 @@ class CurriculumConfig:
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not math.isfinite(self.anchor_loaded) or self.anchor_loaded < 0:
+            raise ValueError(f"anchor_loaded must be finite and >= 0, got {self.anchor_loaded}")
         if self.pool_sampling not in ("uniform", "balanced"):
             raise ValueError(
                 f"pool_sampling must be 'uniform' or 'balanced', got {self.pool_sampling!r}"

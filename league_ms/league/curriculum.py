@@ -92,7 +92,10 @@ def init_learners(
         if op.name in state.learners:
             continue
         if library is not None and op.name in library:
-            state.learners[op.name] = library.load(op, extract.layout, env.device).learner
+            learner = library.load(op, extract.layout, env.device).learner
+            if op.name not in cfg.curriculum.frozen:  # a resumed run keeps its saved anchor
+                learner.anchor_to_current(cfg.curriculum.anchor_loaded)
+            state.learners[op.name] = learner
         elif op.name in cfg.curriculum.frozen:
             where = f"init_skills {cfg.init_skills}" if cfg.init_skills else "no init_skills"
             raise ValueError(

@@ -205,9 +205,11 @@ class SkillLibrary:
             weights=f"weights-{uuid.uuid4().hex[:12]}.ckpt",
         )
         folder = self._dir(name)
+        learned = learner.state_dict()
+        learned.pop("anchor", None)  # a fine-tuning run's state, not the skill (SAC.anchor)
         weights = save_checkpoint(
             folder / manifest.weights,
-            {"learner": learner.state_dict()},
+            {"learner": learned},
             WEIGHTS_KIND,
             header={"operator": name, "observation": layout.to_json()},
         )

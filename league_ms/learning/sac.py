@@ -18,6 +18,7 @@ step, before the critic's update is applied), as in several reference implementa
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -163,6 +164,28 @@ class SAC:
         """Transitions collected for this learner, over all training calls."""
         self.num_updates = 0
         """Gradient updates done, over all training calls."""
+        self.anchor: TanhGaussianActor | None = None
+        """A frozen copy of the actor that the policy is held near (`anchor_to_current`)."""
+        self.anchor_weight = 0.0
+
+    def anchor_to_current(self, weight: float) -> None:
+        """Hold the policy near what it does now while it keeps training (a loaded skill).
+
+        Each update adds `weight * E_s ||tanh mu(s) - tanh mu_0(s)||^2` to the actor loss, mu_0
+        the actor as it is now, s the minibatch's states. Why: a converged skill acts almost
+        deterministically (temperature ~0.005), so the transitions it collects in a new setting
+        cover almost no other actions, and the critic's action gradient there is extrapolation.
+        Followed freely it destroys the skill within a round or two (docs/benchmarks.md,
+        "Transfer without collapse"); anchored, the critic still moves the policy where it can
+        show a better action. `weight` 0 removes the anchor.
+        """
+        if not math.isfinite(weight) or weight < 0:
+            raise ValueError(f"anchor weight must be finite and >= 0, got {weight}")
+        if weight == 0:
+            self.anchor, self.anchor_weight = None, 0.0
+            return
+        self.anchor = copy.deepcopy(self.actor).requires_grad_(False)
+        self.anchor_weight = float(weight)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -207,6 +230,13 @@ class SAC:
         pi_act, logp, _ = self.actor.sample(obs, self.generator)
         q_pi = self.critic(obs, pi_act, detach_params=True).min(0).values
         actor_loss = (alpha * logp - q_pi).mean()
+        anchor_loss = torch.zeros((), device=self.device)
+        if self.anchor is not None:
+            with torch.no_grad():
+                held = torch.tanh(self.anchor(obs)[0])
+            drift = torch.tanh(self.actor(obs)[0]) - held
+            anchor_loss = self.anchor_weight * drift.square().sum(-1).mean()
+            actor_loss = actor_loss + anchor_loss
         loss = critic_loss + actor_loss
         alpha_loss = torch.zeros((), device=self.device)
         if cfg.autotune:
@@ -222,6 +252,7 @@ class SAC:
             "critic_loss": critic_loss.detach(),
             "actor_loss": actor_loss.detach(),
             "alpha_loss": alpha_loss.detach(),
+            "anchor_loss": anchor_loss.detach(),
             "alpha": alpha,
             "entropy": -logp.detach().mean(),
             "q": q.detach().mean(),
@@ -241,6 +272,10 @@ class SAC:
             "action_high": self.action_high.clone(),
             "env_steps": self.env_steps,
             "num_updates": self.num_updates,
+            # a resumed fine-tuning run holds the policy near the same anchor, not the resumed one
+            "anchor": None
+            if self.anchor is None
+            else {"actor": self.anchor.state_dict(), "weight": self.anchor_weight},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -260,6 +295,13 @@ class SAC:
         self.action_high.copy_(state["action_high"])
         self.env_steps = int(state["env_steps"])
         self.num_updates = int(state["num_updates"])
+        anchor = state.get("anchor")  # absent in checkpoints written before anchors existed
+        if anchor is None:
+            self.anchor, self.anchor_weight = None, 0.0
+        else:
+            self.anchor = copy.deepcopy(self.actor).requires_grad_(False)
+            self.anchor.load_state_dict(anchor["actor"])
+            self.anchor_weight = float(anchor["weight"])
 
 
 def train_sac(

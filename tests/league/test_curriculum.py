@@ -173,6 +173,39 @@ def test_a_loaded_skill_rehearses_the_starts_where_it_succeeds(tmp_path) -> None
     assert all(e.source != "rehearse" for p in state_off.pools.values() for e in p.entries)
 
 
+def test_loaded_skills_train_anchored_to_what_they_loaded_frozen_and_fresh_ones_not() -> None:
+    """`curriculum.anchor_loaded`: a skill from init_skills is held near its loaded policy
+    (SAC.anchor_to_current); a frozen one never trains and a fresh one has nothing to keep."""
+    import torch
+
+    from league_ms.league.curriculum import CurriculumState, init_learners, make_execution_env
+
+    cfg = replace(
+        TINY,
+        init_skills="skills/stack_at_target",
+        curriculum=replace(TINY.curriculum, scripted=(), frozen=("Place",), anchor_loaded=0.5),
+    )
+    env = make_execution_env(cfg)
+    try:
+        state = CurriculumState()
+        extracts = init_learners(env, cfg, state)
+        pick, place = state.learners["Pick"], state.learners["Place"]
+        assert pick.anchor is not None and pick.anchor_weight == 0.5
+        assert place.anchor is None  # frozen
+        obs = torch.randn(4, extracts["Pick"].dim)
+        torch.testing.assert_close(pick.anchor(obs)[0], pick.actor(obs)[0])
+        fresh = CurriculumState()
+        init_learners(env, replace(cfg, init_skills=None, curriculum=TINY.curriculum), fresh)
+        assert fresh.learners["Pick"].anchor is None
+        off = CurriculumState()
+        init_learners(env, replace(cfg, curriculum=replace(cfg.curriculum, anchor_loaded=0.0)), off)
+        assert off.learners["Pick"].anchor is None
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="anchor_loaded"):
+        CurriculumConfig(anchor_loaded=-0.1)
+
+
 def test_training_envs_can_be_kept_across_rounds(tmp_path, monkeypatch) -> None:
     """reuse_skill_envs="always": one training env per operator for the whole run, its pool
     swapped each round (the GPU default); the steps are reported by kind either way."""

@@ -59,6 +59,18 @@ def test_sac_skill_round_trip(tmp_path: Path) -> None:
     assert skill.manifest.task == "StackAtTarget"
 
 
+def test_a_fine_tuning_anchor_is_not_part_of_the_saved_skill(tmp_path: Path) -> None:
+    """SAC.anchor belongs to the run that keeps training a loaded skill; the library ships the
+    skill alone, so a library loaded later is anchored afresh to what it loads."""
+    lib = SkillLibrary(tmp_path / "skills")
+    agent = _trained_sac()
+    agent.anchor_to_current(1.0)
+    lib.save(PICK, agent, LAYOUT, task="StackAtTarget")
+    loaded = lib.load(PICK, LAYOUT).learner
+    assert loaded.anchor is None and loaded.anchor_weight == 0.0
+    assert agent.anchor is not None  # saving left the run's learner as it was
+
+
 def test_ppo_skill_round_trip(tmp_path: Path) -> None:
     cfg = PPOConfig(hidden=(16,), num_steps=10, num_minibatches=2, normalize_obs=True)
     agent = PPO(4, 2, cfg)

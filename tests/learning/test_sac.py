@@ -179,3 +179,53 @@ def test_env_and_learner_sizes_must_agree() -> None:
         TrainingError, match="env has obs_dim=4, act_dim=2; learner expects obs_dim=5"
     ):
         train_sac(_env(2), FAST, 10, agent=SAC(5, 2, FAST), progress=False)
+
+
+def _drift(agent: SAC, before: torch.Tensor, obs: torch.Tensor) -> float:
+    return float((agent.policy_action(obs, deterministic=True) - before).norm(dim=-1).mean())
+
+
+def test_an_anchored_policy_stays_near_its_anchor_where_a_free_one_drifts() -> None:
+    """A loaded skill trained on new data: the critic pulls the policy to other actions (here
+    every reward favours a = (0.8, -0.8)); the anchor holds it near the policy it started as."""
+    import copy
+
+    free = SAC(4, 2, SACConfig(hidden=(32, 32), actor_lr=1e-3, critic_lr=1e-3, gamma=0.5))
+    anchored = copy.deepcopy(free)
+    anchored.anchor_to_current(10.0)
+    g = torch.Generator().manual_seed(0)
+    buf = ReplayBuffer(2000, 4, 2)
+    act = torch.rand(2000, 2, generator=g) * 2 - 1
+    reward = 1.0 - (act - torch.tensor([0.8, -0.8])).norm(dim=-1)
+    obs = torch.randn(2000, 4, generator=g)
+    buf.add(obs, act, reward, torch.randn(2000, 4, generator=g), torch.ones(2000))
+    probe = torch.randn(64, 4, generator=g)
+    start = free.policy_action(probe, deterministic=True)
+    for _ in range(400):
+        batch = buf.sample(128)
+        free.update(batch)
+        losses = anchored.update(batch)
+    assert float(losses["anchor_loss"]) > 0.0
+    assert _drift(free, start, probe) > 0.3  # the critic moved the free policy
+    assert _drift(anchored, start, probe) < 0.5 * _drift(free, start, probe)
+
+
+def test_the_anchor_survives_a_checkpoint_and_can_be_removed(tmp_path: Path) -> None:
+    agent = SAC(4, 2, SACConfig(hidden=(16,)))
+    agent.anchor_to_current(2.0)
+    buf = ReplayBuffer(1000, 4, 2)
+    _fill(buf)
+    for _ in range(20):
+        agent.update(buf.sample(64))  # the actor moves away from its anchor
+    save_checkpoint(tmp_path / "a.ckpt", {"agent": agent.state_dict()}, "sac")
+    clone = SAC(4, 2, SACConfig(hidden=(16,), seed=7))
+    clone.load_state_dict(load_checkpoint(tmp_path / "a.ckpt", kind="sac")["agent"])
+    obs = torch.randn(8, 4)
+    assert clone.anchor is not None and clone.anchor_weight == 2.0
+    assert agent.anchor is not None
+    torch.testing.assert_close(clone.anchor(obs)[0], agent.anchor(obs)[0])
+    assert not torch.allclose(clone.anchor(obs)[0], clone.actor(obs)[0])  # not re-taken
+    clone.anchor_to_current(0.0)
+    assert clone.anchor is None and "anchor_loss" in clone.update(buf.sample(8))
+    with pytest.raises(ValueError, match="anchor weight"):
+        clone.anchor_to_current(-1.0)
