@@ -61,6 +61,12 @@ BENCH: dict[str, tuple[str, str, str, str]] = {
         "main",
         "SAC/PPO time to 50/80 % success on a skill in the simulator",
     ),
+    "retrain-loaded": (
+        "league_ms.bench.retrain_loaded",
+        "BenchRetrainLoadedConfig",
+        "main",
+        "a loaded skill retrained in another task, with and without its anchor",
+    ),
     "perception": (
         "league_ms.bench.perception",
         "BenchPerceptionConfig",
