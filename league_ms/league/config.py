@@ -60,6 +60,10 @@ class CurriculumConfig:
     loss (`SAC.anchor_to_current`; 0: off). Without it a loaded Pick retrained on MakeCoffee's
     pods fell from 0.67 to 0.00 in two rounds; with 1.0 it rose to 0.88 (docs/benchmarks.md,
     "Transfer without collapse")."""
+    anchor_decay: float = 1.0
+    """After each round that trains an anchored skill, its anchor weight is multiplied by this
+    (1: the anchor holds for the whole run; 0.5: halved every training round, so the skill is
+    protected while its buffer is new and then free to leave the loaded policy)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -74,6 +78,8 @@ class CurriculumConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not math.isfinite(self.anchor_loaded) or self.anchor_loaded < 0:
             raise ValueError(f"anchor_loaded must be finite and >= 0, got {self.anchor_loaded}")
+        if not 0.0 < self.anchor_decay <= 1.0:
+            raise ValueError(f"anchor_decay must be in (0, 1], got {self.anchor_decay}")
         if self.pool_sampling not in ("uniform", "balanced"):
             raise ValueError(
                 f"pool_sampling must be 'uniform' or 'balanced', got {self.pool_sampling!r}"

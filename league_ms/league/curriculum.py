@@ -436,6 +436,8 @@ def _train_failed(
             pool.add(f.state, [f.ground_op], approached=False, source=f"round{state.round}")
         learner = state.learners[op]
         policy, primitive = train_skill(cfg, op, pool, learner, buffers, False, skill_envs)
+        if learner.anchor is not None:  # saved with the learner: a resumed run decays alike
+            learner.anchor_weight *= cur.anchor_decay
         state.env_steps += policy
         state.steps["training_policy"] += policy
         state.steps["training_primitive"] += primitive

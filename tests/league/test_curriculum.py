@@ -206,6 +206,24 @@ def test_loaded_skills_train_anchored_to_what_they_loaded_frozen_and_fresh_ones_
         CurriculumConfig(anchor_loaded=-0.1)
 
 
+def test_the_anchor_decays_after_each_round_that_trains_the_skill(tmp_path) -> None:
+    """`curriculum.anchor_decay`: the loaded Pick cannot grasp within a 3-step horizon without
+    its primitive, so it fails, is trained, and leaves the round with its anchor weight halved."""
+    cfg = replace(
+        TINY,
+        init_skills="skills/stack_at_target",
+        execution=ExecutionConfig(horizon=3, approach="none"),
+        curriculum=replace(TINY.curriculum, train_steps=20, anchor_loaded=0.8, anchor_decay=0.5),
+        eval=EvalConfig(every_rounds=0),
+    )
+    run = RunDir.create(tmp_path, TINY.task, "league", 0, dump_config(cfg))
+    state = run_curriculum(cfg, run, progress=False)
+    assert run.metrics()[0]["trained"] == ["Pick"]
+    assert state.learners["Pick"].anchor_weight == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="anchor_decay"):
+        CurriculumConfig(anchor_decay=0.0)
+
+
 def test_training_envs_can_be_kept_across_rounds(tmp_path, monkeypatch) -> None:
     """reuse_skill_envs="always": one training env per operator for the whole run, its pool
     swapped each round (the GPU default); the steps are reported by kind either way."""
