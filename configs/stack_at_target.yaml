@@ -5,4 +5,5 @@ execution:
   horizon: 60            # H: Pick and Place end within 60 policy steps
 curriculum:
   max_rounds: 100
-  budget_steps: 200000   # converged after 57.7k env steps from scratch (docs/benchmarks.md)
+  budget_steps: 200000   # converged after 56.5k env steps from scratch (docs/benchmarks.md)
+  converge_rounds: 3     # 3 rounds in a row of N/N: with 1 it stopped at 0.87 on held-out seeds

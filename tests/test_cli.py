@@ -56,17 +56,22 @@ def test_plan_reports_a_bad_file(tmp_path, capsys) -> None:
     assert "d.pddl:1:" in capsys.readouterr().err
 
 
-def test_eval_runs_a_library_as_trained_unless_told_otherwise() -> None:
-    """`league-ms eval` takes the primitive mode from the library's config.yaml (StackAtTarget's
-    shipped skills were trained with the scripted primitive); `--approach` overrides it, and a
-    mode that does not exist is refused by the CLI with the choices."""
+def test_eval_runs_a_library_as_trained_unless_told_otherwise(tmp_path) -> None:
+    """`league-ms eval` takes the primitive mode from the library's config.yaml (a library
+    trained with the scripted primitive, where the default is OMPL's "motion"); `--approach`
+    overrides it, and a mode that does not exist is refused by the CLI with the choices."""
     from pathlib import Path
 
     from league_ms.league.commands import _exec_config
 
-    lib = str(Path(__file__).resolve().parents[1] / "skills" / "stack_at_target")
+    shipped = Path(__file__).resolve().parents[1] / "skills" / "stack_at_target"
+    text = (shipped / "config.yaml").read_text()
+    assert "approach: motion" in text
+    (tmp_path / "config.yaml").write_text(text.replace("approach: motion", "approach: scripted"))
+    lib = str(tmp_path)
     assert _exec_config("StackAtTarget-v0", None, lib).approach == "scripted"
     assert _exec_config("StackAtTarget-v0", None, lib, "motion").approach == "motion"
+    assert _exec_config("StackAtTarget-v0", None, str(shipped)).approach == "motion"
     assert _exec_config("StackAtTarget-v0", 40, lib, "none").horizon == 40
     with pytest.raises(SystemExit):
         main(["eval", lib, "--approach", "bogus"])

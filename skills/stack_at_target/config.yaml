@@ -10,25 +10,28 @@ execution:
   max_retries: 1
   replan: true
   verify: full
-  approach: scripted
+  approach: motion
   approach_height: 0.04
+  no_primitive: []
   search: astar
   heuristic: hmax
 curriculum:
   episodes_per_round: 4
   train_steps: 4000
   max_rounds: 100
-  budget_steps: 200000
-  converge_rounds: 1
+  budget_steps: 150000
+  converge_rounds: 3
   pool_size: 2000
   pool_sampling: uniform
   workers: 2
   asynchronous: true
   reward_mode: absorbing
   scripted: []
-  frozen:
-  - Pick
+  frozen: []
   full_state: false
+  reuse_skill_envs: auto
+  rehearse_loaded: true
+  anchor_loaded: 1.0
 sac:
   hidden:
   - 256
@@ -49,11 +52,12 @@ sac:
   learning_starts: 1000
   train_freq: 1
   updates_per_step: 0.5
+  max_updates_per_step: 0
   seed: 0
 eval:
   episodes: 8
   seed: 10000
   every_rounds: 2
   goals: []
-init_skills: skills/stack_at_target
+init_skills: null
 runs_dir: runs
