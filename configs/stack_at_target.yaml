@@ -6,4 +6,4 @@ execution:
 curriculum:
   max_rounds: 100
   budget_steps: 200000   # converged after 56.5k env steps from scratch (docs/benchmarks.md)
-  converge_rounds: 3     # 3 rounds in a row of N/N: with 1 it stopped at 0.87 on held-out seeds
+  converge_rounds: 3     # 3 rounds in a row of N/N: 12 clean executions, not 4, end a run
