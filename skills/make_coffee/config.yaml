@@ -19,8 +19,8 @@ curriculum:
   episodes_per_round: 4
   train_steps: 4000
   max_rounds: 200
-  budget_steps: 400000
-  converge_rounds: 1
+  budget_steps: 60000
+  converge_rounds: 3
   pool_size: 2000
   pool_sampling: uniform
   workers: 2
@@ -31,6 +31,8 @@ curriculum:
   full_state: false
   reuse_skill_envs: auto
   rehearse_loaded: true
+  anchor_loaded: 1.0
+  anchor_decay: 1.0
 sac:
   hidden:
   - 256
@@ -58,5 +60,5 @@ eval:
   seed: 10000
   every_rounds: 2
   goals: []
-init_skills: /tmp/evals/sh_snapshot/skills
+init_skills: skills/make_coffee
 runs_dir: runs
