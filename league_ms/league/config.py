@@ -58,8 +58,8 @@ class CurriculumConfig:
     """Skills loaded from `init_skills` train with their policy held near the loaded one: this
     weight times the squared distance of the two policies' mean actions, added to the actor
     loss (`SAC.anchor_to_current`; 0: off). Without it a loaded Pick retrained on MakeCoffee's
-    pods fell from 0.67 to 0.00 in two rounds; with 1.0 it rose to 0.88 (docs/benchmarks.md,
-    "Transfer without collapse")."""
+    pods fell from 0.66 to 0.00 in one round; with 1.0 it stayed at 0.66-0.78 for three
+    (`league-ms bench retrain-loaded`, docs/benchmarks.md "Transfer without collapse")."""
     anchor_decay: float = 1.0
     """After each round that trains an anchored skill, its anchor weight is multiplied by this
     (1: the anchor holds for the whole run; 0.5: halved every training round, so the skill is

@@ -227,14 +227,14 @@ class SAC:
         q = self.critic(obs, act)  # [E, B]
         critic_loss = 0.5 * (q - target).square().mean(1).sum()
 
-        pi_act, logp, _ = self.actor.sample(obs, self.generator)
+        pi_act, logp, pi_mean = self.actor.sample(obs, self.generator)
         q_pi = self.critic(obs, pi_act, detach_params=True).min(0).values
         actor_loss = (alpha * logp - q_pi).mean()
         anchor_loss = torch.zeros((), device=self.device)
         if self.anchor is not None:
             with torch.no_grad():
                 held = torch.tanh(self.anchor(obs)[0])
-            drift = torch.tanh(self.actor(obs)[0]) - held
+            drift = pi_mean - held  # tanh of the mean, from the same forward as the sample
             anchor_loss = self.anchor_weight * drift.square().sum(-1).mean()
             actor_loss = actor_loss + anchor_loss
         loss = critic_loss + actor_loss
@@ -296,12 +296,9 @@ class SAC:
         self.env_steps = int(state["env_steps"])
         self.num_updates = int(state["num_updates"])
         anchor = state.get("anchor")  # absent in checkpoints written before anchors existed
-        if anchor is None:
-            self.anchor, self.anchor_weight = None, 0.0
-        else:
-            self.anchor = copy.deepcopy(self.actor).requires_grad_(False)
+        self.anchor_to_current(0.0 if anchor is None else float(anchor["weight"]))
+        if self.anchor is not None:  # the saved anchor, not the actor just loaded
             self.anchor.load_state_dict(anchor["actor"])
-            self.anchor_weight = float(anchor["weight"])
 
 
 def train_sac(
