@@ -90,6 +90,15 @@ class PegInHoleConfig(TaskEnvConfig):
     """Lateral distance between the two holes' axes (m)."""
     min_insertion: float = 0.02
     """In(p, h) needs the leading peg end at least this deep in the hole (m)."""
+    seat_depth: float = 0.04
+    """Depth of the leading end (m) from which a released peg comes to rest In its hole: where
+    the Insert reward's depth term saturates and where the scripted Insert releases. Why not
+    `min_insertion`: a released peg droops about the mouth's edge until the hole's clearance
+    stops it, and slides out as it does. Released by the scripted Insert from 3.6 cm (seeds
+    0-2), the pegs came to rest at 3.4 cm and 13 deg (In); from 3 cm at 2.1 cm and 21 deg (not
+    In: past `max_insert_angle`), and In never held after the release. A depth term full at 2
+    cm gave a learner no reason to push the last 1.5 cm. Deeper than ~4.5 cm, the fingers
+    (holding the peg at its centre) meet the block face."""
     max_insert_angle: float = math.radians(20)
     """In(p, h) needs the peg axis within this angle of the hole axis (rad)."""
     block_xy_low: tuple[float, float] = (0.11, -0.04)
@@ -116,6 +125,13 @@ class PegInHoleConfig(TaskEnvConfig):
         }
     )
     """Render colours (RGBA)."""
+
+    def __post_init__(self) -> None:
+        if not self.min_insertion <= self.seat_depth <= self.hole_depth:
+            raise ValueError(
+                f"PegInHoleConfig: seat_depth {self.seat_depth} must lie in [min_insertion "
+                f"{self.min_insertion}, hole_depth {self.hole_depth}]"
+            )
 
 
 @register_env("PegInHole-v0", max_episode_steps=400)
@@ -296,9 +312,7 @@ class PegInHoleEnv(LeagueTaskEnv):
         cfg = self.config
         return {
             "Pick": TopDownPick(self, GRASP_PERIOD_PEG, lift_height=0.12, config=config),
-            "Insert": SideInsert(
-                self, cfg.peg_half_length, depth=cfg.min_insertion + 0.02, config=config
-            ),
+            "Insert": SideInsert(self, cfg.peg_half_length, depth=cfg.seat_depth, config=config),
         }
 
     # ----------------------------------------------------------------------------------------
@@ -362,9 +376,11 @@ class PegInHoleEnv(LeagueTaskEnv):
 
         - align = (1 - tanh(10 (e + c))) while Holding(p) or In(p, h), where e and c are the
           distances (m) of the peg's leading end and of its centre from the hole axis line;
-        - depth = clip(depth of the leading end / min_insertion, 0, 1), counted only while the
-          leading end is inside the hole's cross-section (lined up);
-        - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`).
+        - depth = clip(depth of the leading end / seat_depth, 0, 1), counted only while the
+          leading end is inside the hole's cross-section (lined up); full at `seat_depth`, not
+          at `min_insertion`, because only a peg released from there stays In;
+        - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`) * depth:
+          opening pays in proportion to how far the peg is seated.
         1 exactly when the effects hold (In(p, h), HandEmpty, not Holding(p), not IsClear(h)).
         """
         held = s.take(s.grasped, p)[:, 0]
@@ -373,8 +389,7 @@ class PegInHoleEnv(LeagueTaskEnv):
         c = self._pair(s, "centre_lateral", p, h)[:, 0]
         align = (held | inserted).float() * (1.0 - torch.tanh(10.0 * (e + c)))
         lined_up = (e <= self._hole_half).float()
-        depth = lined_up * (self._pair(s, "depth", p, h)[:, 0] / self.config.min_insertion).clamp(
-            0, 1
-        )
-        release = inserted.float() * s.gripper_command
+        seat = self.config.seat_depth
+        depth = lined_up * (self._pair(s, "depth", p, h)[:, 0] / seat).clamp(0, 1)
+        release = inserted.float() * s.gripper_command * depth
         return (align + depth + release) / 3.0

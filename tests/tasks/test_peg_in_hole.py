@@ -142,3 +142,44 @@ def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
     a = torch.tensor([[0.2, -0.1, 0.05, 0.3, -1.0]])
     ids = torch.tensor([label["Insert(peg1, hole2)"]])
     assert torch.allclose(extract.env_action(a, ids), a, atol=1e-6)
+
+
+def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
+    """The Insert reward's depth term keeps rising past `min_insertion` up to `seat_depth` (a
+    peg released at 2-3 cm droops out of In, one released from the seat stays): the same held,
+    lined-up peg scores more at 3.5 cm than at 2.5 cm, and no more past the seat."""
+    u = env.unwrapped
+    env.reset(seed=0)
+    cfg = u.config
+    assert cfg.min_insertion < 0.025 < 0.035 <= cfg.seat_depth
+    s = u.step_state()
+    p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
+
+    def reward_at(depth: float) -> float:
+        s.extra["depth"][:] = depth
+        s.extra["lead_lateral"][:] = 0.0
+        return u.reward_insert(s, p, h).item()
+
+    assert reward_at(0.035) > reward_at(0.025) + 0.05
+    assert reward_at(cfg.seat_depth) == pytest.approx(reward_at(cfg.seat_depth + 0.01))
+
+
+def test_scripted_insert_releases_where_the_peg_stays_in(env) -> None:
+    """Released by the scripted Insert (at `seat_depth`), peg1 droops onto the hole's walls and
+    rests there In hole1 through 40 still steps."""
+    from league_ms.envs.scripted import execute_plan
+
+    u = env.unwrapped
+    env.reset(seed=1)
+    result = execute_plan(env, u.oracle_plan(0)[:2], horizon=150)
+    assert result.all_effects_held, [(str(o.operator), o.steps) for o in result.outcomes]
+    for _ in range(40):
+        env.step(HOLD)
+    assert "In(peg1, hole1)" in {str(a) for a in u.symbolic_state(0)}
+
+
+def test_seat_depth_is_validated() -> None:
+    from tasks.peg_in_hole import PegInHoleConfig
+
+    with pytest.raises(ValueError, match=r"seat_depth 0\.01"):
+        PegInHoleConfig(seat_depth=0.01)
