@@ -99,6 +99,10 @@ class PegInHoleConfig(TaskEnvConfig):
     In: past `max_insert_angle`), and In never held after the release. A depth term full at 2
     cm gave a learner no reason to push the last 1.5 cm. Deeper than ~4.5 cm, the fingers
     (holding the peg at its centre) meet the block face."""
+    approach_depth: float = 0.05
+    """How far out from the mouth (m) the Insert reward's depth term starts to count: beyond
+    the transition primitive's 4 cm standoff, so moving the lined-up peg towards the hole pays
+    from where Insert starts (a term that counted only inside the hole was flat there)."""
     max_insert_angle: float = math.radians(20)
     """In(p, h) needs the peg axis within this angle of the hole axis (rad)."""
     block_xy_low: tuple[float, float] = (0.11, -0.04)
@@ -127,6 +131,10 @@ class PegInHoleConfig(TaskEnvConfig):
     """Render colours (RGBA)."""
 
     def __post_init__(self) -> None:
+        if not self.approach_depth > 0:
+            raise ValueError(
+                f"PegInHoleConfig: approach_depth must be > 0, got {self.approach_depth}"
+            )
         if not self.min_insertion <= self.seat_depth <= self.hole_depth:
             raise ValueError(
                 f"PegInHoleConfig: seat_depth {self.seat_depth} must lie in [min_insertion "
@@ -376,9 +384,11 @@ class PegInHoleEnv(LeagueTaskEnv):
 
         - align = (1 - tanh(10 (e + c))) while Holding(p) or In(p, h), where e and c are the
           distances (m) of the peg's leading end and of its centre from the hole axis line;
-        - depth = clip(depth of the leading end / seat_depth, 0, 1), counted only while the
-          leading end is inside the hole's cross-section (lined up); full at `seat_depth`, not
-          at `min_insertion`, because only a peg released from there stays In;
+        - depth = clip((d + approach_depth) / (seat_depth + approach_depth), 0, 1), d the depth
+          of the leading end (m, negative outside the mouth), counted only while the leading end
+          is within the hole's cross-section (lined up): it rises from `approach_depth` out,
+          beyond where the primitive leaves the peg, and is full at `seat_depth`, not at
+          `min_insertion`, because only a peg released from there stays In;
         - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`) * depth:
           opening pays in proportion to how far the peg is seated.
         1 exactly when the effects hold (In(p, h), HandEmpty, not Holding(p), not IsClear(h)).
@@ -389,7 +399,8 @@ class PegInHoleEnv(LeagueTaskEnv):
         c = self._pair(s, "centre_lateral", p, h)[:, 0]
         align = (held | inserted).float() * (1.0 - torch.tanh(10.0 * (e + c)))
         lined_up = (e <= self._hole_half).float()
-        seat = self.config.seat_depth
-        depth = lined_up * (self._pair(s, "depth", p, h)[:, 0] / seat).clamp(0, 1)
+        out, seat = self.config.approach_depth, self.config.seat_depth
+        d = self._pair(s, "depth", p, h)[:, 0]
+        depth = lined_up * ((d + out) / (seat + out)).clamp(0, 1)
         release = inserted.float() * s.gripper_command * depth
         return (align + depth + release) / 3.0

@@ -145,9 +145,10 @@ def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
 
 
 def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
-    """The Insert reward's depth term keeps rising past `min_insertion` up to `seat_depth` (a
-    peg released at 2-3 cm droops out of In, one released from the seat stays): the same held,
-    lined-up peg scores more at 3.5 cm than at 2.5 cm, and no more past the seat."""
+    """The Insert reward's depth term rises all the way from where the primitive leaves the peg
+    (4 cm out) to `seat_depth`, past `min_insertion` (a peg released at 2-3 cm droops out of In,
+    one released from the seat stays): the same lined-up peg scores more 2 cm out than 4 cm
+    out, more at 3.5 cm in than at 2.5 cm, and no more past the seat."""
     u = env.unwrapped
     env.reset(seed=0)
     cfg = u.config
@@ -160,7 +161,8 @@ def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
         s.extra["lead_lateral"][:] = 0.0
         return u.reward_insert(s, p, h).item()
 
-    assert reward_at(0.035) > reward_at(0.025) + 0.05
+    assert reward_at(-0.02) > reward_at(-0.04) + 0.02
+    assert reward_at(0.035) > reward_at(0.025) + 0.02
     assert reward_at(cfg.seat_depth) == pytest.approx(reward_at(cfg.seat_depth + 0.01))
 
 
