@@ -20,7 +20,7 @@ curriculum:
   train_steps: 4000
   max_rounds: 200
   budget_steps: 400000
-  converge_rounds: 1
+  converge_rounds: 3
   pool_size: 2000
   pool_sampling: uniform
   workers: 2
@@ -31,6 +31,8 @@ curriculum:
   full_state: false
   reuse_skill_envs: auto
   rehearse_loaded: true
+  anchor_loaded: 1.0
+  anchor_decay: 1.0
 sac:
   hidden:
   - 256
