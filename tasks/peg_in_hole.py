@@ -94,11 +94,11 @@ class PegInHoleConfig(TaskEnvConfig):
     """Depth of the leading end (m) from which a released peg comes to rest In its hole: where
     the Insert reward's depth term saturates and where the scripted Insert releases. Why not
     `min_insertion`: a released peg droops about the mouth's edge until the hole's clearance
-    stops it, and slides out as it does. Released by the scripted Insert from 3.6 cm (seeds
-    0-2), the pegs came to rest at 3.4 cm and 13 deg (In); from 3 cm at 2.1 cm and 21 deg (not
-    In: past `max_insert_angle`), and In never held after the release. A depth term full at 2
-    cm gave a learner no reason to push the last 1.5 cm. Deeper than ~4.5 cm, the fingers
-    (holding the peg at its centre) meet the block face."""
+    stops it, and slides out as it does. Pushed to 4 cm by the scripted Insert (seeds 0-2; its
+    end 3.6-3.7 cm in at the release), the pegs came to rest 3.4-3.5 cm in at 13 deg (In);
+    pushed to 3 cm, at 2.1 cm and 21 deg (not In: past `max_insert_angle`), though Insert's
+    effects held at the release. A depth term full at 2 cm gave a learner no reason to push
+    the last 1.5 cm. Past ~4.5 cm the fingers, holding the peg at its centre, meet the block."""
     approach_depth: float = 0.05
     """How far out from the mouth (m) the Insert reward's depth term starts to count: beyond
     the transition primitive's 4 cm standoff, so moving the lined-up peg towards the hole pays
