@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import pytest
 import torch
@@ -157,9 +159,11 @@ def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
     p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
 
     def reward_at(depth: float) -> float:
-        s.extra["depth"][:] = depth
-        s.extra["lead_lateral"][:] = 0.0
-        return u.reward_insert(s, p, h).item()
+        # a copy: the env's own StepState is cached for the step, and other tests read it
+        extra = dict(s.extra)
+        extra["depth"] = torch.full_like(s.extra["depth"], depth)
+        extra["lead_lateral"] = torch.zeros_like(s.extra["lead_lateral"])
+        return u.reward_insert(dataclasses.replace(s, extra=extra), p, h).item()
 
     assert reward_at(-0.02) > reward_at(-0.04) + 0.02
     assert reward_at(0.035) > reward_at(0.025) + 0.02
