@@ -103,6 +103,12 @@ class PegInHoleConfig(TaskEnvConfig):
     """How far out from the mouth (m) the Insert reward's depth term starts to count: beyond
     the transition primitive's 4 cm standoff, so moving the lined-up peg towards the hole pays
     from where Insert starts (a term that counted only inside the hole was flat there)."""
+    align_scale: float = 0.01
+    """Distance (m) of the held peg's ends from the hole axis (leading end plus centre) at which
+    the Insert reward's align term has fallen to 1 - tanh(1) = 0.24: the hole's scale (4 mm
+    clearance), not the reach scale. At the reach scale (0.1 m) a peg yawed or drooping in a
+    half-opened grasp, 1 cm off the axis and jammed 2.4 cm in, still scored 0.89 on align, and
+    a learner settled there (the one-command run of 2026-12-18, rounds 9-29)."""
     max_insert_angle: float = math.radians(20)
     """In(p, h) needs the peg axis within this angle of the hole axis (rad)."""
     block_xy_low: tuple[float, float] = (0.11, -0.04)
@@ -135,9 +141,11 @@ class PegInHoleConfig(TaskEnvConfig):
             raise ValueError(
                 f"PegInHoleConfig: approach_depth must be > 0, got {self.approach_depth}"
             )
-        if not self.min_insertion <= self.seat_depth <= self.hole_depth:
+        if not self.align_scale > 0:
+            raise ValueError(f"PegInHoleConfig: align_scale must be > 0, got {self.align_scale}")
+        if not self.min_insertion < self.seat_depth <= self.hole_depth:
             raise ValueError(
-                f"PegInHoleConfig: seat_depth {self.seat_depth} must lie in [min_insertion "
+                f"PegInHoleConfig: seat_depth {self.seat_depth} must lie in (min_insertion "
                 f"{self.min_insertion}, hole_depth {self.hole_depth}]"
             )
 
@@ -382,25 +390,32 @@ class PegInHoleEnv(LeagueTaskEnv):
     def reward_insert(self, s: StepState, p: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
         """Insert(p, h), stages each in [0, 1], sum / 3:
 
-        - align = (1 - tanh(10 (e + c))) while Holding(p) or In(p, h), where e and c are the
-          distances (m) of the peg's leading end and of its centre from the hole axis line;
+        - align = (1 - tanh((e + c) / align_scale)) while Holding(p) or In(p, h), where e and c
+          are the distances (m) of the peg's leading end and of its centre from the hole axis
+          line: steep at the hole's scale, so a peg that yaws or droops in the grasp on its way
+          in loses most of it;
         - depth = clip((d + approach_depth) / (seat_depth + approach_depth), 0, 1), d the depth
           of the leading end (m, negative outside the mouth), counted only while the leading end
           is within the hole's cross-section (lined up): it rises from `approach_depth` out,
           beyond where the primitive leaves the peg, and is full at `seat_depth`, not at
           `min_insertion`, because only a peg released from there stays In;
-        - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`) * depth:
-          opening pays in proportion to how far the peg is seated.
+        - release = In(p, h) * commanded gripper opening (`StepState.gripper_command`) * seated,
+          seated = clip((d - min_insertion) / (seat_depth - min_insertion), 0, 1): opening pays
+          only as the peg nears the seat. (It paid in proportion to the depth term, 0.82 at
+          2.4 cm, and a learner half-opened there: the peg drooped in the loose grasp, jammed,
+          and In broke when it let go.)
         1 exactly when the effects hold (In(p, h), HandEmpty, not Holding(p), not IsClear(h)).
         """
         held = s.take(s.grasped, p)[:, 0]
         inserted = self._pair(s, "inserted", p, h)[:, 0]
         e = self._pair(s, "lead_lateral", p, h)[:, 0]
         c = self._pair(s, "centre_lateral", p, h)[:, 0]
-        align = (held | inserted).float() * (1.0 - torch.tanh(10.0 * (e + c)))
+        cfg = self.config
+        align = (held | inserted).float() * (1.0 - torch.tanh((e + c) / cfg.align_scale))
         lined_up = (e <= self._hole_half).float()
-        out, seat = self.config.approach_depth, self.config.seat_depth
+        out, seat = cfg.approach_depth, cfg.seat_depth
         d = self._pair(s, "depth", p, h)[:, 0]
         depth = lined_up * ((d + out) / (seat + out)).clamp(0, 1)
-        release = inserted.float() * s.gripper_command * depth
+        seated = ((d - cfg.min_insertion) / (seat - cfg.min_insertion)).clamp(0, 1)
+        release = inserted.float() * s.gripper_command * seated
         return (align + depth + release) / 3.0

@@ -170,6 +170,36 @@ def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
     assert reward_at(cfg.seat_depth) == pytest.approx(reward_at(cfg.seat_depth + 0.01))
 
 
+def test_insert_reward_punishes_a_drooping_grasp_and_pays_release_near_the_seat(env) -> None:
+    """Held 2.4 cm in, a peg whose centre has drooped 9 mm off the hole axis in a loose grasp
+    (where a learner stalled) scores well below one held on the axis; opening the gripper pays
+    little at 2.4 cm and fully at the seat."""
+    u = env.unwrapped
+    env.reset(seed=0)
+    cfg = u.config
+    s = u.step_state()
+    p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
+    slot = (slice(None), u._peg_slot[p[0, 0]], u._hole_slot[h[0, 0]])
+
+    def reward_at(depth: float, centre_off: float, opening: float) -> float:
+        extra = {k: v.clone() for k, v in s.extra.items()}
+        extra["depth"][slot] = depth
+        extra["lead_lateral"][slot] = 0.001
+        extra["centre_lateral"][slot] = centre_off
+        extra["inserted"][slot] = depth >= cfg.min_insertion
+        grasped = s.grasped.clone()
+        grasped[:, p[0, 0]] = True
+        command = torch.full_like(s.gripper_command, opening)
+        changed = dataclasses.replace(s, extra=extra, grasped=grasped, gripper_command=command)
+        return u.reward_insert(changed, p, h).item()
+
+    assert reward_at(0.024, 0.001, 0.0) > reward_at(0.024, 0.009, 0.0) + 0.15
+    shallow_gain = reward_at(0.024, 0.001, 1.0) - reward_at(0.024, 0.001, 0.0)
+    seat_gain = reward_at(cfg.seat_depth, 0.001, 1.0) - reward_at(cfg.seat_depth, 0.001, 0.0)
+    assert seat_gain == pytest.approx(1 / 3, abs=1e-4)
+    assert shallow_gain < seat_gain / 4
+
+
 def test_scripted_insert_releases_where_the_peg_stays_in(env) -> None:
     """Released by the scripted Insert (at `seat_depth`), peg1 droops onto the hole's walls and
     rests there In hole1 through 40 still steps."""
@@ -189,3 +219,7 @@ def test_seat_depth_is_validated() -> None:
 
     with pytest.raises(ValueError, match=r"seat_depth 0\.01"):
         PegInHoleConfig(seat_depth=0.01)
+    with pytest.raises(ValueError, match=r"seat_depth 0\.02 must lie in \(min_insertion"):
+        PegInHoleConfig(seat_depth=0.02)
+    with pytest.raises(ValueError, match=r"align_scale must be > 0, got 0"):
+        PegInHoleConfig(align_scale=0.0)
