@@ -261,7 +261,13 @@ def test_ctrl_c_of_the_planner_through_the_script(tmp_path):
     )
     time.sleep(3.0)  # well inside grounding (the limit is 120 s)
     os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        # say what the process printed (a swallowed interrupt shows as "Exception ignored")
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        pytest.fail(f"no exit 60 s after the SIGINT; its stderr: {err[-2000:]!r}")
     assert proc.returncode == 130, err
     assert err == "league-ms plan: interrupted\n"
 
