@@ -345,17 +345,19 @@ class PegInHoleEnv(LeagueTaskEnv):
 
     def hole_frame(self, feats: dict[str, torch.Tensor], obj: torch.Tensor) -> ObjectFrame:
         """Insert's object frame (league_ms.envs.extract): every hole is shown as hole1, its
-        mouth moved onto hole1's (both are in the block's -x face, so no turn). Why: the one
-        Insert policy, learned mostly on hole1 (the first insertion of the training goal), put
-        peg1 into hole2, 5 cm to the left, in about half the attempts (test goal 2)."""
+        mouth moved onto hole1's, and turned so that its axis points along the base's +x
+        (the block's yaw taken out), so dx pushes along the hole axis whatever the block's yaw.
+        Why the move: the one Insert policy, learned mostly on hole1 (the first insertion of
+        the training goal), put peg1 into hole2, 5 cm to the left, in about half the attempts
+        (test goal 2). Why the turn: from the primitive's pre-insert pose, 8 steps of a constant
+        1 cm push along the hole axis, then opening, inserted 10 of 10 (seeds 600-609, block
+        yaws -0.19..0.15 rad); the same push along base x inserted 2 of 10, those with the
+        block within 0.04 rad of square. Without the turn a policy must learn a dx/dy ratio
+        that depends on the block's yaw, to within the hole's clearance (~3 deg)."""
         mouths = torch.stack([feats[self.objects[i].name][:, :7] for i in self._hole_cols], 1)
         rows = torch.arange(len(obj), device=obj.device)
         own, ref = mouths[rows, self._hole_slot[obj]], mouths[:, 0]  # hole1 first
-        return ObjectFrame(
-            pivot=own[:, :2],
-            to=ref[:, :2],
-            turn=wrap_angle(yaw_of(own[:, 3:7]) - yaw_of(ref[:, 3:7])),
-        )
+        return ObjectFrame(pivot=own[:, :2], to=ref[:, :2], turn=yaw_of(own[:, 3:7]))
 
     @transition("Insert", target=1, held=0, frame="hole_frame")
     def transition_insert(self, s: StepState, args: torch.Tensor, height: float) -> TransitionGoal:

@@ -120,10 +120,12 @@ def test_scripted_plan_every_seed(goal_envs, goal: str, seed: int) -> None:
 
 @pytest.mark.parametrize("seed", [0, 3])
 def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
-    """Insert's object frame: the hole slot always shows hole1's mouth, the rest of the scene
-    moved by hole1's mouth minus the bound hole's (no turn: one block face), so Insert into
-    hole2 looks like Insert into hole1 from 5 cm to the right; the action is not turned."""
-    from league_ms.envs.extract import SkillObservation
+    """Insert's object frame: the hole slot always shows hole1's mouth with the hole axis along
+    +x, the rest of the scene turned by the block's yaw about the bound hole's mouth and moved
+    with it, so Insert into hole2 looks like Insert into hole1 from 11 cm to the right, and the
+    policy's dx is the push along the hole axis."""
+    from league_ms.envs.extract import SkillObservation, _frame_point
+    from league_ms.envs.geometry import local_x_axis, yaw_of
 
     u = env.unwrapped
     env.reset(seed=seed)
@@ -132,18 +134,26 @@ def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
     label = {str(op): i for i, op in enumerate(u.ground_operators)}
     feats = u.object_features()
     mouth1, mouth2 = feats["hole1"][0, :3], feats["hole2"][0, :3]
+    yaw = yaw_of(feats["hole1"][:, 3:7])
     assert float(torch.linalg.norm(mouth1 - mouth2)) > 0.03
+    assert abs(float(yaw)) > 1e-3  # the block is turned: the frame has something to undo
     into1 = extract(torch.tensor([label["Insert(peg1, hole1)"]]))[0]
     into2 = extract(torch.tensor([label["Insert(peg1, hole2)"]]))[0]
     for obs in (into1, into2):
         assert torch.allclose(obs[sl["?h.pose"]][:3], mouth1, atol=1e-5)
-    shift = (mouth1 - mouth2)[:2]
+        axis = local_x_axis(obs[sl["?h.pose"]][None, 3:7])[0]
+        assert torch.allclose(axis, torch.tensor([1.0, 0.0, 0.0]), atol=1e-5)
     for name in ("robot.tcp_pos", "?p.pose"):
-        assert torch.allclose(into2[sl[name]][:2] - into1[sl[name]][:2], shift, atol=1e-5)
-    assert torch.allclose(into1[sl["?p.rel_tcp"]], into2[sl["?p.rel_tcp"]], atol=1e-5)
-    a = torch.tensor([[0.2, -0.1, 0.05, 0.3, -1.0]])
+        world = feats["peg1"][:, :3] if name == "?p.pose" else u.step_state().tcp[:, :3]
+        for obs, mouth in ((into1, mouth1), (into2, mouth2)):
+            shown = _frame_point(world, -yaw, mouth[None, :2], mouth1[None, :2])[0]
+            assert torch.allclose(obs[sl[name]][:3], shown, atol=1e-5)
+    a = torch.tensor([[0.2, 0.0, 0.05, 0.3, -1.0]])
     ids = torch.tensor([label["Insert(peg1, hole2)"]])
-    assert torch.allclose(extract.env_action(a, ids), a, atol=1e-6)
+    along = extract.env_action(a, ids)[0]
+    hole_axis = local_x_axis(feats["hole2"][:, 3:7])[0]
+    assert torch.allclose(along[:2], 0.2 * hole_axis[:2] / hole_axis[:2].norm(), atol=1e-5)
+    assert torch.allclose(along[2:], a[0, 2:])
 
 
 def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
