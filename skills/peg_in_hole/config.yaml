@@ -10,18 +10,17 @@ execution:
   max_retries: 1
   replan: true
   verify: full
-  approach: scripted
+  approach: motion
   approach_height: 0.04
-  no_primitive:
-  - Insert
+  no_primitive: []
   search: astar
   heuristic: hmax
 curriculum:
   episodes_per_round: 4
   train_steps: 4000
   max_rounds: 200
-  budget_steps: 200000
-  converge_rounds: 1
+  budget_steps: 400000
+  converge_rounds: 3
   pool_size: 2000
   pool_sampling: uniform
   workers: 2
@@ -30,6 +29,10 @@ curriculum:
   scripted: []
   frozen: []
   full_state: false
+  reuse_skill_envs: auto
+  rehearse_loaded: true
+  anchor_loaded: 1.0
+  anchor_decay: 1.0
 sac:
   hidden:
   - 256
@@ -50,6 +53,7 @@ sac:
   learning_starts: 1000
   train_freq: 1
   updates_per_step: 0.5
+  max_updates_per_step: 0
   seed: 0
 eval:
   episodes: 8
