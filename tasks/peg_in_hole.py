@@ -348,7 +348,7 @@ class PegInHoleEnv(LeagueTaskEnv):
         mouth moved onto hole1's, and turned so that its axis points along the base's +x
         (the block's yaw taken out), so dx pushes along the hole axis whatever the block's yaw.
         Why the move: the one Insert policy, learned mostly on hole1 (the first insertion of
-        the training goal), put peg1 into hole2, 5 cm to the left, in about half the attempts
+        the training goal), put peg1 into hole2, 11 cm to the left, in about half the attempts
         (test goal 2). Why the turn: from the primitive's pre-insert pose, 8 steps of a constant
         1 cm push along the hole axis, then opening, inserted 10 of 10 (seeds 600-609, block
         yaws -0.19..0.15 rad); the same push along base x inserted 2 of 10, those with the

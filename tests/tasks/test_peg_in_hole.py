@@ -156,6 +156,37 @@ def test_insert_sees_every_hole_as_hole1(env, seed: int) -> None:
     assert torch.allclose(along[2:], a[0, 2:])
 
 
+def _insert_reward(
+    u,
+    depth: float,
+    lead: float,
+    centre: float | None = None,
+    held: bool | None = None,
+    opening: float | None = None,
+) -> float:
+    """Insert(peg1, hole1)'s reward in the env's current state with peg1/hole1's depth and
+    leading-end offset (and, where given, centre offset, grasp and gripper command) replaced:
+    scored on a copy, because the env's own StepState is cached for the step and other tests
+    read it. In follows `depth >= min_insertion` where the grasp is given."""
+    s = u.step_state()
+    p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
+    slot = (slice(None), u._peg_slot[p[0, 0]], u._hole_slot[h[0, 0]])
+    extra = {k: v.clone() for k, v in s.extra.items()}
+    extra["depth"][slot] = depth
+    extra["lead_lateral"][slot] = lead
+    changes: dict = {"extra": extra}
+    if centre is not None:
+        extra["centre_lateral"][slot] = centre
+    if held is not None:
+        extra["inserted"][slot] = depth >= u.config.min_insertion
+        grasped = s.grasped.clone()
+        grasped[:, p[0, 0]] = held
+        changes["grasped"] = grasped
+    if opening is not None:
+        changes["gripper_command"] = torch.full_like(s.gripper_command, opening)
+    return u.reward_insert(dataclasses.replace(s, **changes), p, h).item()
+
+
 def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
     """The Insert reward's depth term rises all the way from where the primitive leaves the peg
     (4 cm out) to `seat_depth`, past `min_insertion` (a peg released at 2-3 cm droops out of In,
@@ -165,15 +196,9 @@ def test_insert_reward_pays_for_depth_up_to_the_seat(env) -> None:
     env.reset(seed=0)
     cfg = u.config
     assert cfg.min_insertion < 0.025 < 0.035 <= cfg.seat_depth
-    s = u.step_state()
-    p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
 
     def reward_at(depth: float) -> float:
-        # a copy: the env's own StepState is cached for the step, and other tests read it
-        extra = dict(s.extra)
-        extra["depth"] = torch.full_like(s.extra["depth"], depth)
-        extra["lead_lateral"] = torch.zeros_like(s.extra["lead_lateral"])
-        return u.reward_insert(dataclasses.replace(s, extra=extra), p, h).item()
+        return _insert_reward(u, depth, lead=0.0)
 
     assert reward_at(-0.02) > reward_at(-0.04) + 0.02
     assert reward_at(0.035) > reward_at(0.025) + 0.02
@@ -187,21 +212,9 @@ def test_insert_reward_punishes_a_drooping_grasp_and_pays_release_near_the_seat(
     u = env.unwrapped
     env.reset(seed=0)
     cfg = u.config
-    s = u.step_state()
-    p, h = torch.tensor([[u.object_index["peg1"]]]), torch.tensor([[u.object_index["hole1"]]])
-    slot = (slice(None), u._peg_slot[p[0, 0]], u._hole_slot[h[0, 0]])
 
     def reward_at(depth: float, centre_off: float, opening: float) -> float:
-        extra = {k: v.clone() for k, v in s.extra.items()}
-        extra["depth"][slot] = depth
-        extra["lead_lateral"][slot] = 0.001
-        extra["centre_lateral"][slot] = centre_off
-        extra["inserted"][slot] = depth >= cfg.min_insertion
-        grasped = s.grasped.clone()
-        grasped[:, p[0, 0]] = True
-        command = torch.full_like(s.gripper_command, opening)
-        changed = dataclasses.replace(s, extra=extra, grasped=grasped, gripper_command=command)
-        return u.reward_insert(changed, p, h).item()
+        return _insert_reward(u, depth, 0.001, centre_off, held=True, opening=opening)
 
     assert reward_at(0.024, 0.001, 0.0) > reward_at(0.024, 0.009, 0.0) + 0.15
     shallow_gain = reward_at(0.024, 0.001, 1.0) - reward_at(0.024, 0.001, 0.0)
